@@ -1,0 +1,43 @@
+# granular-ms: the two commands of the README, and a few helpers.
+#   make demo   set up if needed, then run the main job
+#   make test   set up if needed, then the serial suite, then the MPI tests on 2 ranks
+
+VENV    := .venv
+PY      := $(VENV)/bin/python
+NP      ?= 2
+# Open MPI refuses root without these; --oversubscribe lets 2 ranks run on any core count.
+MPIRUN  ?= mpirun --allow-run-as-root --oversubscribe -n $(NP)
+PYTEST  ?= $(PY) -m pytest
+# Each run keeps its JIT caches inside the tree, so serial and MPI jobs share warm caches
+# and nothing depends on the user's home directory.
+export XDG_CACHE_HOME ?= $(CURDIR)/.cache
+export NUMBA_CACHE_DIR ?= $(CURDIR)/.cache/numba
+export MPLBACKEND := Agg
+export OMPI_MCA_rmaps_base_oversubscribe := 1
+
+.PHONY: setup demo test test-serial test-mpi bench clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: scripts/setup pyproject.toml
+	scripts/setup
+
+demo: setup
+	$(VENV)/bin/granular-ms info
+	$(MPIRUN) $(PY) demos/elastic_cube.py
+
+test: setup
+	$(MAKE) --no-print-directory test-serial
+	$(MAKE) --no-print-directory test-mpi
+
+test-serial:
+	scripts/run-pytest $(PYTEST) -q
+
+test-mpi:
+	scripts/run-pytest $(MPIRUN) $(PY) -m pytest -q -m mpi --with-mpi -p no:cacheprovider
+
+bench: setup
+	$(PY) benchmarks/fem_triaxial.py
+
+clean:
+	rm -rf $(VENV) .cache .pytest_cache *.egg-info results
