@@ -34,7 +34,7 @@ test-serial:
 	scripts/run-pytest $(PYTEST) -q
 
 test-mpi:
-	scripts/run-pytest $(MPIRUN) $(PY) -m pytest -q -m mpi --with-mpi -p no:cacheprovider
+	scripts/run-pytest $(MPIRUN) $(PY) -m pytest -q -m mpi -p no:cacheprovider
 
 bench: setup
 	$(PY) benchmarks/fem_triaxial.py

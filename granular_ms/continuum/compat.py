@@ -1,0 +1,277 @@
+"""The one place that knows how dolfinx versions differ (Debian 12: 0.5.2, Debian 13: 0.9.0).
+
+Every difference is decided by *feature detection* — does the module have this factory, does
+the method take that argument — never by comparing version strings, so that the call sites in
+the rest of :mod:`granular_ms.continuum` stay legal on both and on later releases.
+
+Array conventions: quadrature values are handled as ``(num_cells, num_points, value_size)``
+arrays, cell by cell in local cell numbering, with points in the order of
+:func:`quadrature_points`.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+
+import basix
+import dolfinx
+import dolfinx.fem
+import dolfinx.fem.petsc  # must be imported explicitly on 0.9
+import dolfinx.io
+import numpy as np
+import ufl
+
+try:  # basix >= 0.7 carries the UFL elements; 0.5 has basix.ufl_wrapper and ufl's own elements
+    import basix.ufl as _basix_ufl
+
+    _HAS_BASIX_UFL = hasattr(_basix_ufl, "quadrature_element")
+except ImportError:  # pragma: no cover - depends on the installed release
+    _basix_ufl = None
+    _HAS_BASIX_UFL = False
+
+#: Installed dolfinx version, for reports only (never used to choose a code path).
+DOLFINX_VERSION = dolfinx.__version__
+
+#: Quadrature scheme used everywhere; the same name in measures and quadrature elements.
+QUADRATURE_SCHEME = "default"
+
+
+def _parameters(func) -> tuple[str, ...]:
+    try:
+        return tuple(inspect.signature(func).parameters)
+    except (TypeError, ValueError):  # compiled methods without a signature
+        return ()
+
+
+# --------------------------------------------------------------------------- function spaces
+
+
+def function_space(mesh, family: str, degree: int, shape: tuple[int, ...] = ()):
+    """A Lagrange-type space of scalars (``shape=()``), vectors ``(n,)`` or tensors ``(n, m)``."""
+    shape = tuple(shape)
+    if hasattr(dolfinx.fem, "functionspace"):
+        element = (family, degree, shape) if shape else (family, degree)
+        return dolfinx.fem.functionspace(mesh, element)
+    if not shape:
+        return dolfinx.fem.FunctionSpace(mesh, (family, degree))
+    if len(shape) == 1:
+        return dolfinx.fem.VectorFunctionSpace(mesh, (family, degree), dim=shape[0])
+    return dolfinx.fem.TensorFunctionSpace(mesh, (family, degree), shape=shape)
+
+
+def vector_space(mesh, degree: int = 1, family: str = "Lagrange"):
+    """Displacement-type space with ``gdim`` components."""
+    return function_space(mesh, family, degree, (mesh.geometry.dim,))
+
+
+def cell_name(mesh) -> str:
+    """Name of the mesh's cell type, e.g. ``"hexahedron"``."""
+    return mesh.topology.cell_type.name
+
+
+def quadrature_space(mesh, degree: int, shape: tuple[int, ...] = ()):
+    """Quadrature space of the default scheme of ``degree``, values of ``shape`` (``()`` or ``(n,)``)."""
+    shape = tuple(shape)
+    if _HAS_BASIX_UFL:
+        element = _basix_ufl.quadrature_element(cell_name(mesh), shape, QUADRATURE_SCHEME, degree)
+        return dolfinx.fem.functionspace(mesh, element)
+    cell = mesh.ufl_cell()
+    if not shape:
+        element = ufl.FiniteElement("Quadrature", cell, degree, quad_scheme=QUADRATURE_SCHEME)
+    elif len(shape) == 1:
+        element = ufl.VectorElement("Quadrature", cell, degree, dim=shape[0], quad_scheme=QUADRATURE_SCHEME)
+    else:
+        raise ValueError(f"quadrature values of shape {shape} are not supported; use a vector (Mandel) shape")
+    return dolfinx.fem.FunctionSpace(mesh, element)
+
+
+def quadrature_measure(mesh, degree: int):
+    """``dx`` with the quadrature rule that :func:`quadrature_space` of ``degree`` uses."""
+    return ufl.Measure(
+        "dx", domain=mesh, metadata={"quadrature_degree": degree, "quadrature_rule": QUADRATURE_SCHEME}
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def _reference_quadrature(name: str, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    points, weights = basix.make_quadrature(basix.cell.string_to_type(name), degree)
+    return np.asarray(points, dtype=float), np.asarray(weights, dtype=float)
+
+
+def quadrature_points(mesh, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Reference points ``(num_points, tdim)`` and weights ``(num_points,)`` of the default rule."""
+    points, weights = _reference_quadrature(cell_name(mesh), degree)
+    return points.copy(), weights.copy()
+
+
+# --------------------------------------------------------------------------- expressions
+
+
+def expression(ufl_expr, points: np.ndarray):
+    """Compile ``ufl_expr`` for evaluation at reference ``points`` ``(num_points, tdim)``."""
+    return dolfinx.fem.Expression(ufl_expr, np.asarray(points, dtype=float))
+
+
+_EVAL_TAKES_MESH = "mesh" in _parameters(dolfinx.fem.Expression.eval)
+
+
+def evaluate(expr, mesh, cells: np.ndarray) -> np.ndarray:
+    """Evaluate a compiled expression on ``cells``; returns ``(num_cells, num_points, value_size)``."""
+    cells = np.asarray(cells, dtype=np.int32)
+    values = expr.eval(mesh, cells) if _EVAL_TAKES_MESH else expr.eval(cells)
+    num_points = expr.X().shape[0] if callable(getattr(expr, "X", None)) else expr.X.shape[0]
+    return np.asarray(values).reshape(len(cells), num_points, -1)
+
+
+# --------------------------------------------------------------------------- dofmaps and values
+
+
+def _as_2d(dofmap_list, num_per_cell: int) -> np.ndarray:
+    if isinstance(dofmap_list, np.ndarray):
+        return dofmap_list.reshape(-1, num_per_cell)
+    return dofmap_list.array.reshape(-1, num_per_cell)
+
+
+def cell_dofs(V) -> np.ndarray:
+    """Block dofs of every local cell (owned then ghost), ``(num_cells, dofs_per_cell)``."""
+    return _as_2d(V.dofmap.list, V.dofmap.dof_layout.num_dofs)
+
+
+def geometry_dofs(mesh) -> np.ndarray:
+    """Geometry node indices per local cell, ``(num_cells, nodes_per_cell)``."""
+    dm = mesh.geometry.dofmap
+    if isinstance(dm, np.ndarray):
+        return dm
+    return dm.array.reshape(dm.num_nodes, -1)
+
+
+def num_owned_cells(mesh) -> int:
+    """Number of cells owned by this rank (ghosts excluded)."""
+    return mesh.topology.index_map(mesh.topology.dim).size_local
+
+
+def original_cell_index(mesh) -> np.ndarray:
+    """Input (gmsh/generator) index of each local cell: a rank-independent key."""
+    return np.asarray(mesh.topology.original_cell_index, dtype=np.int64)
+
+
+def set_quadrature_values(f, values: np.ndarray, cells: np.ndarray | None = None) -> None:
+    """Write ``values`` ``(num_cells, num_points, bs)`` into the quadrature function ``f``.
+
+    ``cells`` defaults to the owned cells; ghost values are then filled by a forward scatter.
+    """
+    V = f.function_space
+    bs = V.dofmap.index_map_bs
+    if cells is None:
+        cells = np.arange(num_owned_cells(V.mesh), dtype=np.int32)
+    dofs = cell_dofs(V)[cells]  # (num_cells, num_points)
+    values = np.asarray(values, dtype=float).reshape(len(cells), dofs.shape[1], bs)
+    f.x.array[(bs * dofs)[..., None] + np.arange(bs)] = values
+    f.x.scatter_forward()
+
+
+def get_quadrature_values(f, cells: np.ndarray | None = None) -> np.ndarray:
+    """Read a quadrature function as ``(num_cells, num_points, bs)`` (owned cells by default)."""
+    V = f.function_space
+    bs = V.dofmap.index_map_bs
+    if cells is None:
+        cells = np.arange(num_owned_cells(V.mesh), dtype=np.int32)
+    dofs = cell_dofs(V)[cells]
+    return f.x.array[(bs * dofs)[..., None] + np.arange(bs)].copy()
+
+
+# --------------------------------------------------------------------------- PETSc and forms
+
+
+def petsc_vector(f):
+    """The PETSc ``Vec`` that shares memory with ``f.x``."""
+    x = f.x
+    return x.petsc_vec if hasattr(x, "petsc_vec") else f.vector
+
+
+_FORM_PARAMS = _parameters(dolfinx.fem.form)
+_FORM_OPTIONS_KEY = "form_compiler_options" if "form_compiler_options" in _FORM_PARAMS else "form_compiler_params"
+_JIT_OPTIONS_KEY = "jit_options" if "jit_options" in _FORM_PARAMS else "jit_params"
+
+
+def form(ufl_form, form_compiler_options: dict | None = None, jit_options: dict | None = None):
+    """Compile a UFL form; the option dictionaries are passed under whichever names this dolfinx uses."""
+    kwargs = {}
+    if form_compiler_options:
+        kwargs[_FORM_OPTIONS_KEY] = form_compiler_options
+    if jit_options:
+        kwargs[_JIT_OPTIONS_KEY] = jit_options
+    return dolfinx.fem.form(ufl_form, **kwargs)
+
+
+def apply_lifting(b, a_forms, bcs, x0, scale: float) -> None:
+    """``b -= scale · A (g − x0)`` for each form; positional so that ``scale``/``alpha`` both work."""
+    dolfinx.fem.petsc.apply_lifting(b, a_forms, bcs, x0, scale)
+
+
+def set_bc(b, bcs, x0, scale: float) -> None:
+    """``b[bc dofs] = scale · (g − x0)``; positional for the same reason as :func:`apply_lifting`."""
+    dolfinx.fem.petsc.set_bc(b, bcs, x0, scale)
+
+
+# --------------------------------------------------------------------------- meshes and I/O
+
+
+def model_to_mesh(model, comm, rank: int = 0, gdim: int = 3):
+    """Distribute the gmsh ``model`` held on ``rank``: returns ``(mesh, cell_tags, facet_tags)``."""
+    import dolfinx.io.gmshio  # not imported by dolfinx.io itself
+
+    data = dolfinx.io.gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    if hasattr(data, "mesh"):  # a named MeshData record
+        return data.mesh, data.cell_tags, data.facet_tags
+    return data[0], data[1], data[2]
+
+
+def write_meshtags(xdmf, tags, mesh) -> None:
+    """Write mesh tags to an open ``XDMFFile`` (the geometry argument is required on newer dolfinx)."""
+    if "x" in _parameters(xdmf.write_meshtags):
+        xdmf.write_meshtags(tags, mesh.geometry)
+    else:
+        xdmf.write_meshtags(tags)
+
+
+def read_meshtags(xdmf, mesh, name: str):
+    """Read the mesh tags called ``name`` from an open ``XDMFFile``."""
+    return xdmf.read_meshtags(mesh, name)
+
+
+def meshtags(mesh, dim: int, entities: np.ndarray, values: np.ndarray):
+    """Mesh tags of ``dim``-entities (sorted as dolfinx requires)."""
+    entities = np.asarray(entities, dtype=np.int32)
+    values = np.asarray(values, dtype=np.int32)
+    order = np.argsort(entities)
+    return dolfinx.mesh.meshtags(mesh, dim, entities[order], values[order])
+
+
+__all__ = [
+    "DOLFINX_VERSION",
+    "QUADRATURE_SCHEME",
+    "apply_lifting",
+    "cell_dofs",
+    "cell_name",
+    "evaluate",
+    "expression",
+    "form",
+    "function_space",
+    "geometry_dofs",
+    "get_quadrature_values",
+    "meshtags",
+    "model_to_mesh",
+    "num_owned_cells",
+    "original_cell_index",
+    "petsc_vector",
+    "quadrature_measure",
+    "quadrature_points",
+    "quadrature_space",
+    "read_meshtags",
+    "set_bc",
+    "set_quadrature_values",
+    "vector_space",
+    "write_meshtags",
+]
