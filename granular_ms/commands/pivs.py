@@ -1,0 +1,131 @@
+"""``granular-ms pivs``: μ and β per stage for the unit cells and the whole sample.
+
+Writes into ``--out DIR``: ``pivs.npz`` (every region, :func:`granular_ms.pivs.save_histories`),
+``global.csv`` and ``cell_K.csv`` (one per cell, :func:`granular_ms.pivs.write_csv`), and
+``pivs.png`` (μ and β versus γ, :func:`granular_ms.plots.plot_pivs`); with ``--elastic-below``
+also ``elastic.json``. Everything is computed before the first file is written.
+
+Grain-scale data come from a *source* chosen with ``--from`` (default ``snapshots``: snapshot
+directories or files). A source is a function ``(args) -> list[Snapshot]`` in :data:`SOURCES`;
+its own options are added by :func:`register` (see :func:`_add_snapshot_options`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+from granular_ms.atomic import atomic_write
+from granular_ms.micro.cells import CellError
+from granular_ms.micro.history import GLOBAL, INCREMENTS, piv_histories
+from granular_ms.micro.snapshot import Snapshot, SnapshotError, load_snapshots
+from granular_ms.pivs import PivError, elastic_constants, save_histories, write_csv
+
+log = logging.getLogger(__name__)
+
+
+def _from_snapshots(args: argparse.Namespace) -> list[Snapshot]:
+    if not args.snapshots:
+        raise SnapshotError("no SNAPSHOTS given: name snapshot directories or snapshot_*.npz "
+                            "files")
+    return load_snapshots(args.snapshots)
+
+
+#: Grain-scale sources for ``--from``: name → loader of the snapshot sequence.
+SOURCES: dict[str, Callable[[argparse.Namespace], list[Snapshot]]] = {
+    "snapshots": _from_snapshots,
+}
+
+
+def _add_snapshot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("snapshots", nargs="*", metavar="SNAPSHOTS",
+                   help="snapshot directories (their snapshot_*.npz) or files (--from snapshots)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "pivs", help="friction μ and dilatancy β per unit cell from grain-scale snapshots",
+        description="Average stress (Eq. 2.12) and convex-hull strain (Eq. 2.13) per unit cell "
+        "and for the whole sample, then μ = -q/p (2.14) and β = Δε_v/Δε_s (2.15), or "
+        "μ = β + μ_cv (2.16) with --mu-cv. SI units, tension positive.")
+    _add_snapshot_options(p)
+    p.add_argument("--from", dest="source", choices=sorted(SOURCES), default="snapshots",
+                   help="where the grain-scale data come from (default: snapshots)")
+    p.add_argument("--cells", default="octants", metavar="SPEC",
+                   help="unit cells: octants (default), grid:NX,NY,NZ or labels:FILE "
+                   "(lines 'id label')")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
+    p.add_argument("--reference", type=int, metavar="STAGE",
+                   help="reference stage (cell membership, hull geometry, zero strain); "
+                   "default: the first stage")
+    p.add_argument("--increments", choices=INCREMENTS, default="reference",
+                   help="hull configuration for strain increments (default: reference, small "
+                   "strain)")
+    p.add_argument("--mu-cv", type=float, metavar="MU",
+                   help="use the stress-dilatancy relation μ = β + MU (2.16) instead of -q/p")
+    p.add_argument("--smooth", type=int, default=1, metavar="W",
+                   help="smooth β over W increments (odd; default 1 = none), see "
+                   "PivHistory.smoothed")
+    p.add_argument("--smooth-mu", action="store_true",
+                   help="also smooth μ from stress (moving average over W stages)")
+    p.add_argument("--elastic-below", type=float, metavar="Q",
+                   help="calibrate K and G on the stages with q <= Q Pa; writes elastic.json")
+    p.add_argument("--no-plot", action="store_true", help="do not write pivs.png")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except (SnapshotError, CellError, PivError) as exc:
+        log.error("%s", exc)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
+    snaps = SOURCES[args.source](args)
+    histories = piv_histories(snaps, args.cells, reference_stage=args.reference,
+                              increments=args.increments, mu_cv=args.mu_cv)
+    if args.mu_cv is None and not histories[GLOBAL].has_stress:
+        raise PivError("the snapshots hold no contact forces, so μ = -q/p is undefined; give "
+                       "--mu-cv to use μ = β + μ_cv (Eq. 2.16)")
+    if args.smooth != 1 or args.smooth_mu:
+        histories = {k: h.smoothed(args.smooth, mu=args.smooth_mu) for k, h in histories.items()}
+    elastic = None
+    if args.elastic_below is not None:
+        elastic = {k: _elastic(h, args.elastic_below) for k, h in histories.items()}
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    written = [save_histories(out / "pivs.npz", histories)]
+    for key, h in histories.items():
+        written.append(write_csv(out / f"{key}.csv", h))
+    if elastic is not None:
+        text = json.dumps({"q_max_Pa": args.elastic_below, "regions": elastic}, indent=2)
+        written.append(atomic_write(out / "elastic.json", lambda fh: fh.write(text), text=True))
+    if not args.no_plot:
+        from granular_ms.plots import plot_pivs
+
+        written.append(plot_pivs(histories, out / "pivs.png",
+                                 title=f"PIVs: {len(histories) - 1} cells ({args.cells})"))
+    g = histories[GLOBAL]
+    print(f"{len(histories) - 1} cells, {g.num_stages} stages "
+          f"({int(g.stage[0])}..{int(g.stage[-1])}); global at the last stage: "
+          f"γ = {g.gamma[-1]:.4g}, ε_v = {g.eps_v[-1]:.4g}, μ = {g.mu[-1]:.4g}, "
+          f"β = {g.beta[-1]:.4g}")
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def _elastic(history, q_max: float) -> dict:
+    try:
+        c = elastic_constants(history, q_max)
+    except PivError as exc:
+        log.warning("%s", exc)
+        return {"error": str(exc)}
+    return {"K_Pa": c.bulk, "G_Pa": c.shear, "E_Pa": c.young, "nu": c.poisson,
+            "stages_used": c.stages_used}
