@@ -19,6 +19,7 @@ import dolfinx
 import dolfinx.fem
 import dolfinx.fem.petsc  # must be imported explicitly on 0.9
 import dolfinx.io
+import dolfinx.mesh
 import numpy as np
 import ufl
 
@@ -95,7 +96,7 @@ def quadrature_measure(mesh, degree: int):
 
 @functools.lru_cache(maxsize=None)
 def _reference_quadrature(name: str, degree: int) -> tuple[np.ndarray, np.ndarray]:
-    points, weights = basix.make_quadrature(basix.cell.string_to_type(name), degree)
+    points, weights = basix.make_quadrature(getattr(basix.CellType, name), degree)
     return np.asarray(points, dtype=float), np.asarray(weights, dtype=float)
 
 
@@ -228,6 +229,33 @@ def model_to_mesh(model, comm, rank: int = 0, gdim: int = 3):
     return data[0], data[1], data[2]
 
 
+_CREATE_MESH_PARAMS = _parameters(dolfinx.mesh.create_mesh)
+# the coordinate element is ``domain`` (a ufl.Mesh) on 0.5 and ``e`` (ufl.Mesh or basix element) later
+_CREATE_MESH_ELEMENT_KEY = "domain" if "domain" in _CREATE_MESH_PARAMS else "e"
+
+
+def coordinate_domain(cell_name: str, gdim: int = 3, degree: int = 1):
+    """UFL domain of a Lagrange coordinate element of ``degree`` on ``cell_name`` in ``gdim`` dimensions."""
+    if _basix_ufl is not None and hasattr(_basix_ufl, "element"):
+        element = _basix_ufl.element("Lagrange", cell_name, degree, shape=(gdim,))
+    else:
+        element = ufl.VectorElement("Lagrange", ufl.Cell(cell_name, geometric_dimension=gdim), degree, dim=gdim)
+    return ufl.Mesh(element)
+
+
+def create_mesh(comm, cells: np.ndarray, x: np.ndarray, cell_name: str, degree: int = 1):
+    """Distribute a mesh given by node ``x`` ``(num_nodes, gdim)`` and ``cells`` ``(num_cells, nodes_per_cell)``.
+
+    Node numbers in ``cells`` are global indices into the ``x`` of all ranks together (usually
+    one rank passes everything and the others empty arrays of the same number of columns);
+    nodes per cell follow dolfinx's ordering (tensor-product order for hexahedra).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    kwargs = {"cells": cells, "x": x, _CREATE_MESH_ELEMENT_KEY: coordinate_domain(cell_name, x.shape[1], degree)}
+    return dolfinx.mesh.create_mesh(comm, **kwargs)
+
+
 def write_meshtags(xdmf, tags, mesh) -> None:
     """Write mesh tags to an open ``XDMFFile`` (the geometry argument is required on newer dolfinx)."""
     if "x" in _parameters(xdmf.write_meshtags):
@@ -253,8 +281,14 @@ __all__ = [
     "DOLFINX_VERSION",
     "QUADRATURE_SCHEME",
     "apply_lifting",
+    "assemble_matrix_into",
+    "assemble_vector_into",
     "cell_dofs",
     "cell_name",
+    "coordinate_domain",
+    "create_mesh",
+    "create_matrix",
+    "create_vector",
     "evaluate",
     "expression",
     "form",
@@ -275,3 +309,27 @@ __all__ = [
     "vector_space",
     "write_meshtags",
 ]
+
+
+def create_vector(linear_form):
+    """A PETSc vector laid out for assembling ``linear_form``."""
+    return dolfinx.fem.petsc.create_vector(linear_form)
+
+
+def create_matrix(bilinear_form):
+    """A PETSc matrix laid out for assembling ``bilinear_form``."""
+    return dolfinx.fem.petsc.create_matrix(bilinear_form)
+
+
+def assemble_matrix_into(A, bilinear_form, bcs) -> None:
+    """Zero ``A`` and assemble ``bilinear_form`` into it (unit diagonal on Dirichlet rows)."""
+    A.zeroEntries()
+    dolfinx.fem.petsc.assemble_matrix(A, bilinear_form, bcs)
+    A.assemble()
+
+
+def assemble_vector_into(b, linear_form) -> None:
+    """Zero ``b`` and assemble ``linear_form`` into it (no ghost accumulation yet)."""
+    with b.localForm() as local:
+        local.set(0.0)
+    dolfinx.fem.petsc.assemble_vector(b, linear_form)

@@ -1,0 +1,91 @@
+"""Run outputs: ``curves.csv``, ``summary.json`` and ``fields.xdmf`` (for ParaView).
+
+Files are written by rank 0 (CSV, JSON) or collectively (XDMF). Quadrature data go to the
+XDMF file as cell means (DG0), the displacement as a P1 field.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+import dolfinx
+from granular_ms import tensors
+from granular_ms.continuum import compat
+
+
+def write_curves(path: str | Path, records, comm) -> None:
+    """``step, eps_a, eps_v, eps_s, p, q, reaction`` per step: SI, tension positive."""
+    from granular_ms.continuum.triaxial import CURVE_COLUMNS
+
+    if comm.rank != 0:
+        return
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".part")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CURVE_COLUMNS)
+        for r in records:
+            w.writerow([r.step] + [repr(float(getattr(r, c))) for c in CURVE_COLUMNS[1:]])
+    os.replace(tmp, path)  # never leave a half-written file under the final name
+
+
+def write_json(path: str | Path, data: dict, comm) -> None:
+    if comm.rank != 0:
+        return
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".part")
+    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+    os.replace(tmp, path)
+
+
+def _jsonable(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+class FieldWriter:
+    """Time series of u, σ, ε_s, γ, μ, β in one XDMF file; use as a context manager."""
+
+    def __init__(self, path: str | Path, mesh):
+        self.mesh = mesh
+        self.path = str(path)
+        self.xdmf = dolfinx.io.XDMFFile(mesh.comm, self.path, "w")
+        self.xdmf.write_mesh(mesh)
+        self.u1 = dolfinx.fem.Function(compat.vector_space(mesh, 1), name="u")
+        scalar = compat.function_space(mesh, "DG", 0)
+        self.sigma = dolfinx.fem.Function(compat.function_space(mesh, "DG", 0, (3, 3)), name="stress")
+        self.scalars = {name: dolfinx.fem.Function(scalar, name=name) for name in ("eps_s", "gamma", "mu", "beta")}
+
+    def write(self, solver, step: int) -> None:
+        pts = solver.points
+        self.u1.interpolate(solver.u)
+        self._set(self.sigma, pts.cell_means(tensors.from_mandel(solver.sigma).reshape(-1, 9)))
+        per_point = {"eps_s": tensors.deviatoric_strain(solver.eps), "gamma": solver.gamma,
+                     "mu": solver.mu, "beta": solver.beta}
+        for name, values in per_point.items():
+            self._set(self.scalars[name], pts.cell_means(values[:, None]))
+        t = float(step)
+        self.xdmf.write_function(self.u1, t)
+        self.xdmf.write_function(self.sigma, t)
+        for f in self.scalars.values():
+            self.xdmf.write_function(f, t)
+
+    def _set(self, f, cell_values):
+        compat.set_quadrature_values(f, cell_values[:, None, :])
+
+    def close(self):
+        self.xdmf.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,400 @@
+"""The triaxial program: incremental Newton with frozen PIVs on a tagged mesh, under MPI.
+
+Boundary value problem (tension positive, z axial):
+
+- initial stress σ₀ = −σ_c δ (isotropic confinement, in equilibrium with the loads at u = 0);
+- lateral surface: traction −σ_c n (constant confining pressure);
+- bottom platen u_z = 0, top platen u_z = −ε_a H k / N at step k (axial shortening);
+- frictionless platens by default — the three rigid-body modes left (x, y translation and
+  rotation about z) are removed by a minimal, statically determinate point constraint on the
+  bottom, which carries no reaction — or rough platens (u_x = u_y = 0 on both).
+
+At the start of every step the PIV field gives μ and β at every quadrature point from the
+committed state; they stay frozen during the step's Newton iterations, which use the consistent
+tangent of the closed-form return map. A step whose Newton iterations fail is cut in halves,
+down to ``max_cuts`` levels, and :class:`ConvergenceError` says so when that is not enough.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import dolfinx
+from granular_ms import tensors
+from granular_ms.continuum import compat, drucker_prager, linear_solver
+from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
+from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
+from granular_ms.providers.base import PIVField, PointQuery
+
+logger = logging.getLogger(__name__)
+
+PLATENS = ("frictionless", "rough")
+
+
+class ConvergenceError(RuntimeError):
+    """Newton failed even after the allowed number of step cuts."""
+
+
+@dataclass(frozen=True)
+class Material:
+    """Isotropic elasticity: shear modulus ``G`` (Pa) and Poisson's ratio ``nu``."""
+
+    shear_modulus: float
+    poisson: float = 0.3
+
+    def __post_init__(self):
+        if not self.shear_modulus > 0:
+            raise ValueError(f"[material] shear_modulus must be > 0 Pa, found {self.shear_modulus!r}")
+        if not -1.0 < self.poisson < 0.5:
+            raise ValueError(f"[material] poisson must lie in (-1, 0.5), found {self.poisson!r}")
+
+    @property
+    def bulk_modulus(self) -> float:
+        """K = 2G(1 + ν) / (3(1 − 2ν)), Pa."""
+        return 2 * self.shear_modulus * (1 + self.poisson) / (3 * (1 - 2 * self.poisson))
+
+
+@dataclass(frozen=True)
+class Loading:
+    """Triaxial loading. Magnitudes are positive: ``confining`` σ_c in Pa, ``axial_strain`` ε_a."""
+
+    confining: float
+    axial_strain: float
+    steps: int
+    platens: str = "frictionless"
+
+    def __post_init__(self):
+        if not self.confining >= 0:
+            raise ValueError(f"[loading] confining must be >= 0 Pa (a magnitude), found {self.confining!r}")
+        if not self.axial_strain > 0:
+            raise ValueError(f"[loading] axial_strain must be > 0 (a magnitude), found {self.axial_strain!r}")
+        if int(self.steps) != self.steps or self.steps < 1:
+            raise ValueError(f"[loading] steps must be a positive integer, found {self.steps!r}")
+        if self.platens not in PLATENS:
+            raise ValueError(f"[loading] platens must be one of {PLATENS}, found {self.platens!r}")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Newton and linear-solver settings (the ``[solver]`` table)."""
+
+    linear: str = "mumps"
+    tangent: str = "consistent"
+    rtol: float = 1e-9
+    max_iterations: int = 25
+    max_cuts: int = 6
+    displacement_degree: int | None = None  # default: 1 on hexahedra, 2 on tetrahedra
+
+    def __post_init__(self):
+        if self.linear not in linear_solver.LINEAR_SOLVERS:
+            raise ValueError(f"[solver] linear must be one of {linear_solver.LINEAR_SOLVERS}, found {self.linear!r}")
+        if self.tangent not in drucker_prager.TANGENTS:
+            raise ValueError(f"[solver] tangent must be one of {drucker_prager.TANGENTS}, found {self.tangent!r}")
+
+
+@dataclass
+class StepRecord:
+    """Volume averages over all integration points after a step (tension positive, SI)."""
+
+    step: int
+    eps_a: float
+    eps_v: float
+    eps_s: float
+    p: float
+    q: float
+    reaction: float
+    newton_iterations: int = 0
+    cuts: int = 0
+    residuals: list = field(default_factory=list)
+
+
+CURVE_COLUMNS = ("step", "eps_a", "eps_v", "eps_s", "p", "q", "reaction")
+
+
+class TriaxialSolver:
+    """Triaxial test of a Drucker–Prager sample with PIVs from ``field``.
+
+    Args:
+        tagged: mesh with facet tags BOTTOM, TOP and LATERAL (see :mod:`granular_ms.continuum.meshes`).
+        material, loading, options: see the dataclasses of this module.
+        piv_field: the :class:`~granular_ms.providers.base.PIVField` giving μ, β per point.
+    """
+
+    def __init__(self, tagged, material: Material, loading: Loading, piv_field: PIVField,
+                 options: SolverOptions = SolverOptions()):
+        self.mesh = mesh = tagged.mesh
+        self.facet_tags = tagged.facet_tags
+        self.material, self.loading, self.field, self.options = material, loading, piv_field, options
+        self.comm = mesh.comm
+        cell = compat.cell_name(mesh)
+        degree = options.displacement_degree or (2 if cell == "tetrahedron" else 1)
+        self.degree = degree
+        self.V = compat.vector_space(mesh, degree)
+        # exact for the stiffness of undistorted elements; 2×2×2 Gauss points on hexahedra
+        self.points = MaterialPoints(mesh, max(2, 2 * (degree - 1)))
+        self.num_dofs = self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
+
+        n = self.points.n
+        sc = loading.confining
+        self.sigma = np.tile(-sc * tensors.IDENTITY_MANDEL, (n, 1))  # committed stress
+        self.eps = np.zeros((n, 6))  # committed total strain
+        self.eps_p = np.zeros((n, 6))  # committed plastic strain
+        self.gamma = np.zeros(n)  # accumulated deviatoric strain Σ Δε_s
+        self.mu = np.zeros(n)
+        self.beta = np.zeros(n)
+        self.global_gamma = 0.0
+        self._bounds = self.points.bounds()
+        self.height = float(self._bounds[1, 2] - self._bounds[0, 2])
+
+        self.u = dolfinx.fem.Function(self.V, name="u")
+        self.u_committed = self.u.x.array.copy()
+        self.du = dolfinx.fem.Function(self.V)
+        self._build_forms()
+        self._build_bcs()
+        self.A = compat.create_matrix(self.J)
+        self.b = compat.create_vector(self.R)
+        self.ksp, self.linear_solver_name = linear_solver.create(self.A, self.V, options.linear)
+
+        self.f_ref = self._reference_force()
+        self.points.set_stress(self.sigma)
+        self.records: list[StepRecord] = []
+
+    # ------------------------------------------------------------------ set-up
+    def _build_forms(self):
+        v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        dx = self.points.dx
+        ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=self.facet_tags)
+        n = ufl.FacetNormal(self.mesh)
+        self.confining = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(self.loading.confining))
+        self.f_ext_form = -self.confining * ufl.dot(n, v) * ds(LATERAL)
+        self.internal = ufl.dot(self.points.stress, mandel_strain(v)) * dx
+        self.F_int = compat.form(self.internal)
+        self.R = compat.form(self.internal - self.f_ext_form)
+        self.J = compat.form(ufl.dot(compact_tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
+
+    def _facets(self, tag):
+        return self.facet_tags.find(tag)
+
+    def _build_bcs(self):
+        mesh, V = self.mesh, self.V
+        fdim = mesh.topology.dim - 1
+        mesh.topology.create_connectivity(fdim, mesh.topology.dim)
+        zero = PETSc.ScalarType(0.0)
+        self.top_uz = dolfinx.fem.Constant(mesh, zero)
+        bottom_z = dolfinx.fem.locate_dofs_topological(V.sub(2), fdim, self._facets(BOTTOM))
+        self.top_z_dofs = dolfinx.fem.locate_dofs_topological(V.sub(2), fdim, self._facets(TOP))
+        bcs = [dolfinx.fem.dirichletbc(zero, bottom_z, V.sub(2)),
+               dolfinx.fem.dirichletbc(self.top_uz, self.top_z_dofs, V.sub(2))]
+        if self.loading.platens == "rough":
+            for tag in (BOTTOM, TOP):
+                for comp in (0, 1):
+                    dofs = dolfinx.fem.locate_dofs_topological(V.sub(comp), fdim, self._facets(tag))
+                    bcs.append(dolfinx.fem.dirichletbc(zero, dofs, V.sub(comp)))
+        else:
+            bcs.extend(self._minimal_constraint())
+        self.bcs = bcs
+        # unit virtual displacement of the top platen: its virtual work is the platen force
+        self.w_top = dolfinx.fem.Function(V)
+        self.w_top.x.array[self.top_z_dofs] = 1.0
+        self.w_top_vec = compat.petsc_vector(self.w_top)
+
+    def _minimal_constraint(self):
+        """u_x = u_y = 0 at bottom vertex A (nearest the axis), u_x = 0 at bottom vertex B.
+
+        B shares A's x coordinate and lies as far from A as possible in y, so the three
+        constraints remove exactly the x, y translations and the rotation about z. With
+        self-equilibrated loads such an isostatic support carries no reaction.
+        """
+        mesh, V, comm = self.mesh, self.V, self.comm
+        x = mesh.geometry.x
+        zmin = self._bounds[0, 2]
+        tol = 1e-9 * max(self.height, 1e-300)
+        verts = dolfinx.mesh.locate_entities_boundary(mesh, 0, lambda p: np.isclose(p[2], zmin, atol=tol))
+        vx = dolfinx.mesh.compute_midpoints(mesh, 0, verts) if len(verts) else np.zeros((0, 3))
+        r2 = vx[:, 0] ** 2 + vx[:, 1] ** 2
+        local = (r2.min(), tuple(vx[np.argmin(r2)])) if len(vx) else (np.inf, (0.0, 0.0, 0.0))
+        _, a = min(comm.allgather(local))
+        a = np.array(a)
+        tol_x = 1e-6 * self.height
+        same_x = np.abs(vx[:, 0] - a[0]) < tol_x if len(vx) else np.zeros(0, bool)
+        dy = np.abs(vx[:, 1] - a[1])
+        local_b = (dy[same_x].max(), tuple(vx[same_x][np.argmax(dy[same_x])])) if same_x.any() else (-np.inf, tuple(a))
+        best_dy, b = max(comm.allgather(local_b))
+        if not best_dy > 0:
+            raise RuntimeError("no second bottom vertex with the x coordinate of the first: cannot remove the rotation about z; use rough platens")
+        b = np.array(b)
+        mesh.topology.create_connectivity(0, mesh.topology.dim)
+        zero = PETSc.ScalarType(0.0)
+        bcs = []
+        for point, comps in ((a, (0, 1)), (b, (0,))):
+            at = verts[np.all(np.abs(vx - point) < tol_x, axis=1)] if len(vx) else verts
+            for comp in comps:
+                dofs = dolfinx.fem.locate_dofs_topological(V.sub(comp), 0, at)
+                bcs.append(dolfinx.fem.dirichletbc(zero, dofs, V.sub(comp)))
+        return bcs
+
+    def _reference_force(self) -> float:
+        f = compat.create_vector(compat.form(self.f_ext_form))
+        compat.assemble_vector_into(f, compat.form(self.f_ext_form))
+        f.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        ref = f.norm()
+        f.destroy()
+        if ref == 0.0:  # unconfined: the force of a small elastic strain on the sample
+            ref = self.material.shear_modulus * 1e-4 * self.height**2
+        return ref
+
+    # ------------------------------------------------------------------ one Newton solve
+    def _newton(self, mu, beta):
+        """Newton iterations for the current platen position. Returns (ok, iterations, residuals, result, eps)."""
+        K, G = self.material.bulk_modulus, self.material.shear_modulus
+        residuals = []
+        u_vec = compat.petsc_vector(self.u)
+        du_vec = compat.petsc_vector(self.du)
+        tol = self.options.rtol * self.f_ref
+        for it in range(self.options.max_iterations + 1):
+            eps = self.points.strain(self.u)
+            result = drucker_prager.return_map(self.sigma, eps - self.eps, mu, beta, K, G,
+                                               tangent=self.options.tangent)
+            self.points.set_stress(result.stress)
+            self.points.set_tangent(result.tangent)
+            compat.assemble_vector_into(self.b, self.R)
+            compat.apply_lifting(self.b, [self.J], [self.bcs], [u_vec], -1.0)
+            self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            compat.set_bc(self.b, self.bcs, u_vec, -1.0)
+            norm = self.b.norm()
+            residuals.append(norm / self.f_ref)
+            if it > 0 and norm <= tol:
+                return True, it, residuals, result, eps
+            if not np.isfinite(norm) or it == self.options.max_iterations:
+                return False, it, residuals, result, eps
+            compat.assemble_matrix_into(self.A, self.J, self.bcs)
+            self.ksp.solve(self.b, du_vec)
+            if self.ksp.getConvergedReason() < 0:
+                logger.debug("linear solver failed: reason %d", self.ksp.getConvergedReason())
+                return False, it, residuals, result, eps
+            self.du.x.scatter_forward()
+            self.u.x.array[:] -= self.du.x.array
+        return False, it, residuals, result, eps  # pragma: no cover
+
+    def _commit(self, result, eps):
+        deps = eps - self.eps
+        self.gamma += tensors.deviatoric_strain(deps)
+        self.global_gamma += float(tensors.deviatoric_strain(self.points.average(deps)))
+        self.sigma = result.stress.copy()
+        self.eps = eps.copy()
+        self.eps_p += result.plastic_strain_increment
+        self.u_committed = self.u.x.array.copy()
+
+    def _advance(self, uz_from, uz_to, mu, beta, depth, record: StepRecord):
+        self.top_uz.value = uz_to
+        ok, its, residuals, result, eps = self._newton(mu, beta)
+        record.newton_iterations += its
+        record.residuals.append(residuals)
+        if ok:
+            self._commit(result, eps)
+            return
+        self.u.x.array[:] = self.u_committed
+        if depth >= self.options.max_cuts:
+            raise ConvergenceError(
+                f"step {record.step}: Newton did not converge for the platen move {uz_from:.6e} -> {uz_to:.6e} m "
+                f"after {depth} cuts (last relative residuals {', '.join(f'{r:.2e}' for r in residuals[-4:])}); "
+                "try more [loading] steps or a larger [solver] max_iterations"
+            )
+        record.cuts += 1
+        logger.info("step %d: cutting the increment (level %d)", record.step, depth + 1)
+        mid = 0.5 * (uz_from + uz_to)
+        self._advance(uz_from, mid, mu, beta, depth + 1, record)
+        self._advance(mid, uz_to, mu, beta, depth + 1, record)
+
+    # ------------------------------------------------------------------ outputs of a state
+    def reaction(self) -> float:
+        """Axial force on the top platen, N, tension positive (virtual work of σ on the platen mode)."""
+        f = compat.create_vector(self.F_int)
+        compat.assemble_vector_into(f, self.F_int)
+        f.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        value = f.dot(self.w_top_vec)
+        f.destroy()
+        return float(value)
+
+    def record(self, step: int) -> StepRecord:
+        sig = self.points.average(self.sigma)
+        eps = self.points.average(self.eps)
+        return StepRecord(step, float(eps[2]), float(tensors.volumetric_strain(eps)),
+                          float(tensors.deviatoric_strain(eps)), float(tensors.mean_stress(sig)),
+                          float(tensors.deviator_stress(sig)), self.reaction())
+
+    def query(self, stage: int) -> PointQuery:
+        return PointQuery(self.points.points, self.points.cell_centres, self.gamma.copy(),
+                          self.global_gamma, stage, self._bounds)
+
+    def update_pivs(self, stage: int) -> None:
+        mu, beta = self.field(self.query(stage))
+        mu, beta = np.asarray(mu, float), np.asarray(beta, float)
+        if mu.shape != (self.points.n,) or beta.shape != (self.points.n,):
+            raise ValueError(f"PIV field {type(self.field).__name__} returned shapes {mu.shape}, {beta.shape}; "
+                             f"expected ({self.points.n},) each")
+        self.mu, self.beta = mu, beta
+
+    # ------------------------------------------------------------------ the program
+    def run(self, writer=None) -> list[StepRecord]:
+        """Run all steps; ``writer`` (optional) gets ``write(solver, step)`` after each one."""
+        n_steps = self.loading.steps
+        uz_final = -self.loading.axial_strain * self.height
+        self.records = [self.record(0)]
+        if writer is not None:
+            self.update_pivs(1)
+            writer.write(self, 0)
+        t0 = time.perf_counter()
+        for k in range(1, n_steps + 1):
+            self.update_pivs(k)
+            rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
+            self._advance(uz_final * (k - 1) / n_steps, uz_final * k / n_steps, self.mu, self.beta, 0, rec)
+            full = self.record(k)
+            full.newton_iterations, full.cuts, full.residuals = rec.newton_iterations, rec.cuts, rec.residuals
+            self.records.append(full)
+            if writer is not None:
+                writer.write(self, k)
+            if self.comm.rank == 0:
+                logger.info("step %d/%d: eps_a = %.4e, q = %.4e Pa, p = %.4e Pa, %d Newton iterations%s (%.1f s)",
+                            k, n_steps, full.eps_a, full.q, full.p, full.newton_iterations,
+                            f", {full.cuts} cuts" if full.cuts else "", time.perf_counter() - t0)
+        return self.records
+
+    def close(self):
+        self.ksp.destroy()
+        self.A.destroy()
+        self.b.destroy()
+
+
+def summarise(solver: TriaxialSolver, wall_time: float) -> dict:
+    """The ``summary.json`` of a run."""
+    recs = solver.records[1:]
+    q = [r.q for r in solver.records]
+    its = [r.newton_iterations for r in recs]
+    return {
+        "peak_q": max(q),
+        "final_q": q[-1],
+        "steps": len(recs),
+        "newton_iterations": int(sum(its)),
+        "max_newton_iterations": int(max(its)) if its else 0,
+        "newton_iterations_per_step": its,
+        "step_cuts": int(sum(r.cuts for r in recs)),
+        "dofs": int(solver.num_dofs),
+        "ranks": solver.comm.size,
+        "wall_time_s": wall_time,
+        "dolfinx": compat.DOLFINX_VERSION,
+        "cell": compat.cell_name(solver.mesh),
+        "displacement_degree": solver.degree,
+        "quadrature_points": int(solver.comm.allreduce(solver.points.n, op=MPI.SUM)),
+        "linear_solver": solver.linear_solver_name,
+        "tangent": solver.options.tangent,
+        "material": {**asdict(solver.material), "bulk_modulus": solver.material.bulk_modulus},
+        "loading": asdict(solver.loading),
+    }

@@ -1,0 +1,87 @@
+"""Named provider factories: built-in ones, plus third-party ones from entry points.
+
+A factory takes the ``[provider]`` table of a run configuration (without ``name``) as keyword
+arguments and returns a :class:`~granular_ms.providers.base.PIVField`. Third-party packages
+register factories under the entry-point group ``granular_ms.providers``.
+"""
+
+from __future__ import annotations
+
+import logging
+from importlib.metadata import entry_points
+from typing import Any, Callable
+
+from granular_ms.providers.base import PIVField
+
+logger = logging.getLogger(__name__)
+
+ENTRY_POINT_GROUP = "granular_ms.providers"
+
+Factory = Callable[..., PIVField]
+_FACTORIES: dict[str, Factory] = {}
+
+
+def register(name: str, factory: Factory) -> None:
+    """Register ``factory`` under ``name`` (an existing name is replaced, with a warning)."""
+    if name in _FACTORIES and _FACTORIES[name] is not factory:
+        logger.warning("provider %r re-registered by %r", name, factory)
+    _FACTORIES[name] = factory
+
+
+def _constant(mu: float, beta: float, drive: str = "global") -> PIVField:
+    from granular_ms.providers.constant import ConstantField
+
+    return ConstantField(float(mu), float(beta), drive)
+
+
+def _table(gamma=None, mu=None, beta=None, file: str | None = None, drive: str = "local") -> PIVField:
+    from granular_ms.providers.table import TableField
+
+    if file is not None:
+        if gamma is not None or mu is not None or beta is not None:
+            raise ValueError("provider 'table': give either 'file' or the 'gamma', 'mu', 'beta' lists, not both")
+        return TableField.from_csv(file, drive=drive)
+    if gamma is None or mu is None or beta is None:
+        raise ValueError("provider 'table': needs 'file' or all of 'gamma', 'mu', 'beta'")
+    return TableField(gamma, mu, beta, drive=drive)
+
+
+register("constant", _constant)
+register("table", _table)
+
+
+def _load_entry_points() -> None:
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in _FACTORIES:
+            try:
+                _FACTORIES[ep.name] = ep.load()
+            except Exception as exc:  # a broken plug-in must not hide the others
+                logger.error("provider %r from entry point %s could not be loaded: %s", ep.name, ep.value, exc)
+
+
+def available() -> list[str]:
+    """Sorted names of all providers (built-in and installed plug-ins)."""
+    _load_entry_points()
+    return sorted(_FACTORIES)
+
+
+def create(name: str, **options: Any) -> PIVField:
+    """Build the provider ``name`` from its configuration table."""
+    if name not in _FACTORIES:
+        _load_entry_points()
+    if name not in _FACTORIES:
+        raise KeyError(f"unknown provider {name!r}; known providers: {', '.join(available())}")
+    try:
+        return _FACTORIES[name](**options)
+    except TypeError as exc:
+        raise ValueError(f"provider {name!r}: bad options {sorted(options)}: {exc}") from None
+
+
+def from_config(table: dict[str, Any]) -> PIVField:
+    """Build a provider from a ``[provider]`` table, e.g. ``{"name": "constant", "mu": 1.2, "beta": 0.2}``."""
+    table = dict(table)
+    try:
+        name = table.pop("name")
+    except KeyError:
+        raise ValueError(f"[provider] needs a 'name'; known providers: {', '.join(available())}") from None
+    return create(name, **table)
