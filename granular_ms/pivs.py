@@ -258,6 +258,8 @@ class ElasticConstants:
     shear: float
     stages_used: int = 0
     q_max: float | None = None
+    #: How they were obtained: ``"tensor"`` or ``"invariants"`` fit, or ``"assumed poisson"``.
+    method: str = ""
 
     @property
     def poisson(self) -> float:
@@ -274,15 +276,19 @@ class ElasticConstants:
         """K from G and an assumed ν (0.3 for sand): K = 2G(1 + ν) / (3(1 − 2ν))."""
         if not -1.0 < poisson < 0.5:
             raise PivError(f"Poisson's ratio must lie in (-1, 0.5), found {poisson}")
-        return cls(bulk=2 * shear * (1 + poisson) / (3 * (1 - 2 * poisson)), shear=shear)
+        return cls(bulk=2 * shear * (1 + poisson) / (3 * (1 - 2 * poisson)), shear=shear,
+                   method=f"assumed poisson {poisson:g}")
 
 
 def elastic_constants(history: PivHistory, q_max: float) -> ElasticConstants:
     """K and G from the linear part of a history: the stages before q first exceeds ``q_max``.
 
-    Least-squares fits through the origin of ``q − q_0 = 3G ε_s`` and ``p − p_0 = K ε_v``
-    (``_0`` the first stage). ``q_max`` in Pa. Needs stress and at least two stages after the
-    first inside the limit, with non-zero ε_s and ε_v.
+    Least-squares fits through the origin, relative to the first stage (index 0) of
+    ``dev(σ − σ_0) = 2G dev(ε − ε_0)`` and ``p − p_0 = K tr(ε − ε_0)`` when the stress and
+    strain tensors are known (so an initial state with some shear stress is handled exactly);
+    otherwise (a history read from CSV) of the invariant forms ``q − q_0 = 3G ε_s`` and
+    ``p − p_0 = K ε_v``, which agree for an isotropic initial state and a proportional path.
+    ``q_max`` in Pa. Needs stress and at least two stages after the first inside the limit.
     """
     if not history.has_stress:
         raise PivError(f"PIV history {history.region}: no stress, so no elastic calibration "
@@ -292,16 +298,28 @@ def elastic_constants(history: PivHistory, q_max: float) -> ElasticConstants:
     if end < 3:
         raise PivError(f"PIV history {history.region}: only {max(end - 1, 0)} stage(s) after the "
                        f"first have q <= {q_max:g} Pa; need at least 2 for the elastic fit")
-    dp = history.p[:end] - history.p[0]
-    dq = history.q[:end] - history.q[0]
-    ev, es = history.eps_v[:end], history.eps_s[:end]
-    if not np.any(es != 0) or not np.any(ev != 0):
-        raise PivError(f"PIV history {history.region}: ε_s or ε_v is zero in the elastic range")
-    shear = float(np.dot(dq, 3 * es) / np.dot(3 * es, 3 * es))
-    bulk = float(np.dot(dp, ev) / np.dot(ev, ev))
-    log.debug("%s: elastic fit over %d stages: K = %.6g Pa, G = %.6g Pa", history.region, end,
-              bulk, shear)
-    return ElasticConstants(bulk=bulk, shear=shear, stages_used=end, q_max=float(q_max))
+    sig, eps = history.stress[:end], history.strain[:end]
+    if np.all(np.isfinite(sig)) and np.all(np.isfinite(eps)):
+        d_sig, d_eps = sig - sig[0], eps - eps[0]
+        dev_s, dev_e = tensors.deviator(d_sig), tensors.deviator(d_eps)
+        ev = np.trace(d_eps, axis1=1, axis2=2)
+        dp = np.trace(d_sig, axis1=1, axis2=2) / 3.0
+        gg, gn = np.sum(dev_s * dev_e), 2.0 * np.sum(dev_e * dev_e)
+        method = "tensor"
+    else:
+        ev, dp = history.eps_v[:end], history.p[:end] - history.p[0]
+        es, dq = history.eps_s[:end], history.q[:end] - history.q[0]
+        gg, gn = np.dot(dq, 3 * es), np.dot(3 * es, 3 * es)
+        method = "invariants"
+    kn = np.dot(ev, ev)
+    if gn == 0 or kn == 0:
+        raise PivError(f"PIV history {history.region}: the deviatoric or volumetric strain is "
+                       "zero in the elastic range")
+    shear, bulk = float(gg / gn), float(np.dot(dp, ev) / kn)
+    log.debug("%s: elastic fit (%s) over %d stages: K = %.6g Pa, G = %.6g Pa", history.region,
+              method, end, bulk, shear)
+    return ElasticConstants(bulk=bulk, shear=shear, stages_used=end, q_max=float(q_max),
+                            method=method)
 
 
 # -- files ----------------------------------------------------------------------------------

@@ -135,8 +135,12 @@ def test_bad_histories():
         PivHistory.from_tensors("x", [0, 1, 2], np.zeros((3, 6)), np.zeros((2, 6)))
 
 
-def elastic_history(K=50e6, G=30e6, yield_q=80e3, s=20):
-    """Linear elastic triaxial compression from an isotropic state, then perfectly plastic."""
+def elastic_history(K=50e6, G=30e6, yield_q=80e3, s=20, shear0=0.0):
+    """Linear elastic triaxial compression, then a much softer branch beyond ``yield_q``.
+
+    The initial state is isotropic plus a shear stress ``shear0`` (yz), as a finite sample in
+    frictionless walls may carry.
+    """
     eps_axial = np.linspace(0, -4e-3, s)
     sigma_r = -100e3
     # Constant lateral stress: Δσ_r = 0 gives the lateral strain from the axial one.
@@ -148,6 +152,8 @@ def elastic_history(K=50e6, G=30e6, yield_q=80e3, s=20):
     tr = np.trace(eps, axis1=1, axis2=2)
     dev = eps - tr[:, None, None] / 3 * np.eye(3)
     stress = sigma_r * np.eye(3) + K * tr[:, None, None] * np.eye(3) + 2 * G * dev
+    stress[:, 1, 2] += shear0
+    stress[:, 2, 1] += shear0
     q = tensors.deviator_stress(stress)
     beyond = np.flatnonzero(q > yield_q)  # beyond yield: a tenth of the elastic stiffness
     k0 = beyond[0] - 1
@@ -167,6 +173,19 @@ def test_elastic_calibration_recovers_k_and_g():
     no_stress = PivHistory.from_tensors("g", h.stage, h.strain)
     with pytest.raises(PivError, match="no stress"):
         elastic_constants(no_stress, 1e5)
+    assert c.method == "tensor"
+
+
+def test_elastic_calibration_with_initial_shear_and_from_csv(tmp_path):
+    h, _ = elastic_history(shear0=15e3)
+    c = elastic_constants(h, q_max=65e3)  # below the softer branch, whose q starts at ~69 kPa
+    assert c.stages_used == 4
+    assert (c.bulk, c.shear) == (pytest.approx(50e6, rel=1e-10), pytest.approx(30e6, rel=1e-10))
+    iso, _ = elastic_history()
+    c_csv = elastic_constants(read_csv(write_csv(tmp_path / "g.csv", iso)), q_max=80e3)
+    assert c_csv.method == "invariants"
+    assert (c_csv.bulk, c_csv.shear) == (pytest.approx(50e6, rel=1e-10),
+                                         pytest.approx(30e6, rel=1e-10))
     e = ElasticConstants.from_shear(10e6, 0.3)
     assert e.poisson == pytest.approx(0.3) and e.shear == 10e6
 

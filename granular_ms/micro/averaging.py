@@ -87,7 +87,7 @@ class Averager:
         if worst > 1e-6 * scale:
             log.warning("%s: positions minus displacements differ from the reference stage %d "
                         "by up to %.3g m; displacements should be measured from the reference",
-                        snap._where(), self.reference.stage, worst)
+                        snap.where, self.reference.stage, worst)
 
     def _evaluate(self, u: np.ndarray, hulls: list[Hull], whole: Hull) -> Averages:
         cells = np.array([h.strain(u[rows]) for h, rows in zip(hulls, self._rows)])

@@ -108,7 +108,7 @@ def grid_cells(reference: Snapshot, nx: int, ny: int, nz: int, *,
     outside = np.any((rel < 0) | (rel > 1), axis=1)
     if np.any(outside):
         log.warning("%s: %d particle centres lie outside the box %s; assigned to the nearest cell",
-                    reference._where(), int(outside.sum()), reference.box.tolist())
+                    reference.where, int(outside.sum()), reference.box.tolist())
     idx = np.clip(np.floor(rel * shape).astype(np.int64), 0, shape - 1)
     labels = (idx[:, 0] * ny + idx[:, 1]) * nz + idx[:, 2]
     names, bounds = [], []

@@ -55,7 +55,7 @@ def piv_histories(snapshots: Sequence[Snapshot], cells: UnitCells | str = "octan
         raise SnapshotError("no snapshots given")
     for a, b in zip(snaps, snaps[1:]):
         if a.stage == b.stage:
-            raise SnapshotError(f"stage {a.stage} appears twice ({a._where()}, {b._where()})")
+            raise SnapshotError(f"stage {a.stage} appears twice ({a.where}, {b.where})")
     for s in snaps:
         s.validate()
     ref = snaps[0] if reference_stage is None else require_stage(snaps, reference_stage)

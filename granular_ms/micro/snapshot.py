@@ -108,8 +108,8 @@ class Snapshot:
     source: str | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        self.ids = _as_int(self.ids, "ids", self._where())
-        self.contact_ids = _as_int(self.contact_ids, "contact_ids", self._where())
+        self.ids = _as_int(self.ids, "ids", self.where)
+        self.contact_ids = _as_int(self.contact_ids, "contact_ids", self.where)
         for name in ("positions", "radii", "displacements", "contact_forces", "contact_points",
                      "branch_vectors", "box"):
             setattr(self, name, np.asarray(getattr(self, name), dtype=float))
@@ -154,7 +154,7 @@ class Snapshot:
         """Row numbers of particle ``ids`` (any shape); :class:`SnapshotError` names a missing id."""
         ids = np.asarray(ids, dtype=np.int64)
         if self.num_particles == 0:
-            raise SnapshotError(f"{self._where()}: no particles")
+            raise SnapshotError(f"{self.where}: no particles")
         order = np.argsort(self.ids, kind="stable")
         sorted_ids = self.ids[order]
         pos = np.clip(np.searchsorted(sorted_ids, ids), 0, len(sorted_ids) - 1)
@@ -162,12 +162,14 @@ class Snapshot:
         if not np.all(found):
             bad = ids[~found].reshape(-1)
             raise SnapshotError(
-                f"{self._where()}: {what} id {int(bad[0])} is not among the particle ids"
+                f"{self.where}: {what} id {int(bad[0])} is not among the particle ids"
                 + (f" ({bad.size} unknown ids in all)" if bad.size > 1 else ""))
         return order[pos]
 
     # -- validation -----------------------------------------------------------------------
-    def _where(self) -> str:
+    @property
+    def where(self) -> str:
+        """How error messages name this snapshot: ``"snapshot FILE"`` or ``"snapshot of stage N"``."""
         return f"snapshot {self.source}" if self.source else f"snapshot of stage {self.stage}"
 
     def validate(self) -> "Snapshot":
@@ -176,7 +178,7 @@ class Snapshot:
         Raises :class:`SnapshotError` naming the snapshot (its file, if loaded from one), the
         field and the offending particle id or contact number.
         """
-        where = self._where()
+        where = self.where
         n, m = self.ids.shape[0] if self.ids.ndim == 1 else -1, self.contact_ids.shape[0]
 
         def fail(msg: str) -> None:
@@ -201,7 +203,8 @@ class Snapshot:
             _check_finite(getattr(self, name), name, "particle id", self.ids, where)
         if np.any(self.radii <= 0):
             i = int(np.argmax(self.radii <= 0))
-            fail(f"radii: non-positive radius {self.radii[i]!r} at particle id {self.ids[i]}")
+            fail(f"radii: non-positive radius {float(self.radii[i])!r} at particle id "
+                 f"{self.ids[i]}")
         for name in ("contact_forces", "contact_points", "branch_vectors"):
             _check_finite(getattr(self, name), name, "contact", np.arange(m), where)
         if not np.all(np.isfinite(self.box)):
@@ -209,7 +212,8 @@ class Snapshot:
         lo, hi = self.box[0::2], self.box[1::2]
         if np.any(lo >= hi):
             k = int(np.argmax(lo >= hi))
-            fail(f"box: {'xyz'[k]}min {lo[k]!r} is not below {'xyz'[k]}max {hi[k]!r}")
+            axis = "xyz"[k]
+            fail(f"box: {axis}min {float(lo[k])!r} is not below {axis}max {float(hi[k])!r}")
         if self.wall_forces is not None:
             if self.wall_forces.shape != (6, 3):
                 fail(f"wall_forces: expected shape (6, 3), found {self.wall_forces.shape}")

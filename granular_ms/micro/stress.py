@@ -93,7 +93,7 @@ def wall_normal_stress(snap: Snapshot) -> np.ndarray:
     Exact against :func:`average_stress` for frictionless walls and particles in equilibrium.
     """
     if snap.wall_forces is None:
-        raise ValueError(f"{snap._where()}: no wall_forces recorded")
+        raise ValueError(f"{snap.where}: no wall_forces recorded")
     lengths = snap.lengths
     areas = np.prod(lengths) / lengths
     f = snap.wall_forces
