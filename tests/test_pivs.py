@@ -344,3 +344,21 @@ def test_cli_missing_particle_at_a_later_stage(tmp_path, caplog):
     save_snapshots(tmp_path / "s", snaps)
     assert main(["pivs", str(tmp_path / "s"), "--out", str(tmp_path / "o")]) == 1
     assert "snapshot_0001.npz: cell member id 5 is not among the particle ids" in caplog.text
+
+
+def test_cli_another_source_is_one_entry_in_sources(tmp_path, monkeypatch):
+    from granular_ms.commands import pivs as command
+
+    def add_arguments(parser):
+        parser.add_argument("--stages", type=int, default=3)
+
+    def load(args):
+        return [cubic_lattice((4, 4, 4), 1e-3, stress=(-1e5, -1e5, -1.2e5 - 1e4 * k),
+                              stretch=(0, 0, -1e-3 * k), stage=k) for k in range(args.stages)]
+
+    monkeypatch.setitem(command.SOURCES, "lattice", command.Source(load, add_arguments, "test"))
+    out = tmp_path / "o"
+    assert main(["pivs", "--from", "lattice", "--stages", "4", "--out", str(out),
+                 "--no-plot"]) == 0
+    assert read_csv(out / "global.csv").stage.tolist() == [0, 1, 2, 3]
+    assert main(["pivs", "x", "--from", "lattice", "--out", str(tmp_path / "p")]) == 1

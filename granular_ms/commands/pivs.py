@@ -6,13 +6,15 @@ Writes into ``--out DIR``: ``pivs.npz`` (every region, :func:`granular_ms.pivs.s
 also ``elastic.json``. Everything is computed before the first file is written.
 
 Grain-scale data come from a *source* chosen with ``--from`` (default ``snapshots``: snapshot
-directories or files). A source is a function ``(args) -> list[Snapshot]`` in :data:`SOURCES`;
-its own options are added by :func:`register` (see :func:`_add_snapshot_options`).
+directories or files). A source is a :class:`Source` in :data:`SOURCES`: a loader
+``(args) -> list[Snapshot]`` and a function adding its own options to the parser, so a new
+source (e.g. LIGGGHTS dumps with ``--atoms GLOB --contacts GLOB``) is one entry there.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 from collections.abc import Callable
@@ -27,6 +29,17 @@ from granular_ms.pivs import PivError, elastic_constants, save_histories, write_
 log = logging.getLogger(__name__)
 
 
+@dataclasses.dataclass(frozen=True)
+class Source:
+    """A ``--from`` choice: ``load(args)`` returns the snapshots, sorted or not;
+    ``add_arguments(parser)`` adds the source's options (all optional: other sources share the
+    parser); ``help`` is a one-line description."""
+
+    load: Callable[[argparse.Namespace], list[Snapshot]]
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
+    help: str = ""
+
+
 def _from_snapshots(args: argparse.Namespace) -> list[Snapshot]:
     if not args.snapshots:
         raise SnapshotError("no SNAPSHOTS given: name snapshot directories or snapshot_*.npz "
@@ -34,15 +47,10 @@ def _from_snapshots(args: argparse.Namespace) -> list[Snapshot]:
     return load_snapshots(args.snapshots)
 
 
-#: Grain-scale sources for ``--from``: name → loader of the snapshot sequence.
-SOURCES: dict[str, Callable[[argparse.Namespace], list[Snapshot]]] = {
-    "snapshots": _from_snapshots,
+#: Grain-scale sources for ``--from``, by name.
+SOURCES: dict[str, Source] = {
+    "snapshots": Source(_from_snapshots, help="granular-ms snapshot files (the DEM writes them)"),
 }
-
-
-def _add_snapshot_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("snapshots", nargs="*", metavar="SNAPSHOTS",
-                   help="snapshot directories (their snapshot_*.npz) or files (--from snapshots)")
 
 
 def register(sub) -> None:
@@ -51,9 +59,15 @@ def register(sub) -> None:
         description="Average stress (Eq. 2.12) and convex-hull strain (Eq. 2.13) per unit cell "
         "and for the whole sample, then μ = -q/p (2.14) and β = Δε_v/Δε_s (2.15), or "
         "μ = β + μ_cv (2.16) with --mu-cv. SI units, tension positive.")
-    _add_snapshot_options(p)
+    p.add_argument("snapshots", nargs="*", metavar="SNAPSHOTS",
+                   help="snapshot directories (their snapshot_*.npz) or files (--from snapshots)")
     p.add_argument("--from", dest="source", choices=sorted(SOURCES), default="snapshots",
-                   help="where the grain-scale data come from (default: snapshots)")
+                   help="where the grain-scale data come from: "
+                   + "; ".join(f"{k}: {v.help}" for k, v in sorted(SOURCES.items()))
+                   + " (default: snapshots)")
+    for source in SOURCES.values():
+        if source.add_arguments is not None:
+            source.add_arguments(p)
     p.add_argument("--cells", default="octants", metavar="SPEC",
                    help="unit cells: octants (default), grid:NX,NY,NZ or labels:FILE "
                    "(lines 'id label')")
@@ -86,7 +100,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    snaps = SOURCES[args.source](args)
+    if args.source != "snapshots" and args.snapshots:
+        raise SnapshotError(f"SNAPSHOTS are read only with --from snapshots, not with --from "
+                            f"{args.source}")
+    snaps = SOURCES[args.source].load(args)
     histories = piv_histories(snaps, args.cells, reference_stage=args.reference,
                               increments=args.increments, mu_cv=args.mu_cv)
     if args.mu_cv is None and not histories[GLOBAL].has_stress:
