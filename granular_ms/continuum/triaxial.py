@@ -174,9 +174,8 @@ class TriaxialSolver:
         n = ufl.FacetNormal(self.mesh)
         self.confining = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(self.loading.confining))
         self.f_ext_form = -self.confining * ufl.dot(n, v) * ds(LATERAL)
-        self.internal = ufl.dot(self.points.stress, mandel_strain(v)) * dx
-        self.F_int = compat.form(self.internal)
-        self.R = compat.form(self.internal - self.f_ext_form)
+        internal = ufl.dot(self.points.stress, mandel_strain(v)) * dx
+        self.R = compat.form(internal - self.f_ext_form)
         self.J = compat.form(ufl.dot(compact_tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
 
     def _facets(self, tag):
@@ -208,33 +207,30 @@ class TriaxialSolver:
     def _minimal_constraint(self):
         """u_x = u_y = 0 at bottom vertex A (nearest the axis), u_x = 0 at bottom vertex B.
 
-        B shares A's x coordinate and lies as far from A as possible in y, so the three
-        constraints remove exactly the x, y translations and the rotation about z. With
-        self-equilibrated loads such an isostatic support carries no reaction.
+        B is the bottom vertex farthest from A in y, so the three constraints remove exactly
+        the x, y translations and the rotation about z (which moves B in x). The loads are
+        self-equilibrated, so this isostatic support carries no reaction: it fixes the rigid
+        motion and leaves the deformation untouched, on any mesh.
         """
         mesh, V, comm = self.mesh, self.V, self.comm
-        x = mesh.geometry.x
         zmin = self._bounds[0, 2]
-        tol = 1e-9 * max(self.height, 1e-300)
+        tol = 1e-9 * self.height
         verts = dolfinx.mesh.locate_entities_boundary(mesh, 0, lambda p: np.isclose(p[2], zmin, atol=tol))
         vx = dolfinx.mesh.compute_midpoints(mesh, 0, verts) if len(verts) else np.zeros((0, 3))
-        r2 = vx[:, 0] ** 2 + vx[:, 1] ** 2
-        local = (r2.min(), tuple(vx[np.argmin(r2)])) if len(vx) else (np.inf, (0.0, 0.0, 0.0))
-        _, a = min(comm.allgather(local))
+        # ties are broken by the coordinates, so every rank count picks the same vertices
+        cands = [(float(r2), tuple(p)) for r2, p in zip(vx[:, 0] ** 2 + vx[:, 1] ** 2, vx)]
+        _, a = min(c for part in comm.allgather([min(cands)] if cands else []) for c in part)
         a = np.array(a)
-        tol_x = 1e-6 * self.height
-        same_x = np.abs(vx[:, 0] - a[0]) < tol_x if len(vx) else np.zeros(0, bool)
-        dy = np.abs(vx[:, 1] - a[1])
-        local_b = (dy[same_x].max(), tuple(vx[same_x][np.argmax(dy[same_x])])) if same_x.any() else (-np.inf, tuple(a))
-        best_dy, b = max(comm.allgather(local_b))
+        far = [(float(abs(p[1] - a[1])), tuple(p)) for p in vx]
+        best_dy, b = max(c for part in comm.allgather([max(far)] if far else []) for c in part)
         if not best_dy > 0:
-            raise RuntimeError("no second bottom vertex with the x coordinate of the first: cannot remove the rotation about z; use rough platens")
+            raise RuntimeError("the bottom platen has no two vertices apart in y: cannot fix the rotation about z")
         b = np.array(b)
         mesh.topology.create_connectivity(0, mesh.topology.dim)
         zero = PETSc.ScalarType(0.0)
         bcs = []
         for point, comps in ((a, (0, 1)), (b, (0,))):
-            at = verts[np.all(np.abs(vx - point) < tol_x, axis=1)] if len(vx) else verts
+            at = verts[np.all(np.abs(vx - point) <= tol, axis=1)] if len(vx) else verts
             for comp in comps:
                 dofs = dolfinx.fem.locate_dofs_topological(V.sub(comp), 0, at)
                 bcs.append(dolfinx.fem.dirichletbc(zero, dofs, V.sub(comp)))
@@ -315,9 +311,14 @@ class TriaxialSolver:
 
     # ------------------------------------------------------------------ outputs of a state
     def reaction(self) -> float:
-        """Axial force on the top platen, N, tension positive (virtual work of σ on the platen mode)."""
-        f = compat.create_vector(self.F_int)
-        compat.assemble_vector_into(f, self.F_int)
+        """Axial force on the top platen, N, tension positive.
+
+        The virtual work of the residual (internal minus lateral-traction forces) on the unit
+        platen mode; the traction term matters where lateral facets touching the platen are
+        not vertical (unstructured meshes).
+        """
+        f = compat.create_vector(self.R)
+        compat.assemble_vector_into(f, self.R)
         f.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         value = f.dot(self.w_top_vec)
         f.destroy()
