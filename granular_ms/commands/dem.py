@@ -1,0 +1,99 @@
+"""``granular-ms dem``: the built-in DEM engine (``dem triaxial``: consolidation + shearing)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: Keys of run.json printed at the end of a run.
+SUMMARY_KEYS = ("n_particles", "steps", "dt", "wall_time_s", "particle_steps_per_s", "peak_q",
+                "peak_mu", "max_inertial_number", "final_unbalanced_force")
+
+
+def run_triaxial(args) -> int:
+    from granular_ms.dem.checkpoint import CheckpointError
+    from granular_ms.dem.triaxial import CHECKPOINT, RUN_JSON, TriaxialConfig, TriaxialRun
+
+    out = Path(args.out)
+    progress = not args.no_progress and sys.stderr.isatty() or args.progress
+    if args.restart:
+        try:
+            run = TriaxialRun.resume(out, progress=progress)
+        except CheckpointError as exc:
+            log.error("%s", exc)
+            return 1
+    else:
+        if (out / CHECKPOINT).exists() and not args.overwrite:
+            log.error("%s already holds a run (%s); use --restart to continue it or --overwrite "
+                      "to start again", out, CHECKPOINT)
+            return 1
+        try:
+            cfg = TriaxialConfig(
+                n_particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
+                seed=args.seed, distribution=args.distribution, d50=args.d50, spread=args.spread,
+                aspect=args.aspect, kappa=args.kappa, inertial_number=args.inertial_number,
+                consolidation_friction=args.consolidation_friction,
+                local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
+                block_steps=args.block_steps, dt_factor=args.dt_factor,
+            )
+        except ValueError as exc:
+            log.error("%s", exc)
+            return 2
+        out.mkdir(parents=True, exist_ok=True)
+        for old in out.glob("snapshot_*.npz"):
+            old.unlink()
+        run = TriaxialRun(cfg, out, progress=progress)
+    summary = run.run()
+    print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
+    log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("dem", help="built-in DEM engine (numba)")
+    dsub = p.add_subparsers(dest="dem_command", metavar="DEM_COMMAND")
+    t = dsub.add_parser(
+        "triaxial",
+        help="isotropic consolidation then triaxial compression of polydisperse spheres",
+        description="Quasi-static triaxial test between six rigid frictionless walls: isotropic "
+        "consolidation to the confining stress by servo-controlled walls, then constant axial "
+        "strain rate (z) with the lateral walls servo-controlled. Writes snapshot_NNNN.npz, "
+        "history.csv, checkpoint.npz and run.json to --out.",
+    )
+    t.add_argument("--particles", type=int, default=1800, help="number of spheres (default 1800)")
+    t.add_argument("--confining", type=float, default=170e3, metavar="PA",
+                   help="confining stress magnitude, Pa (default 170e3)")
+    t.add_argument("--axial-strain", type=float, default=0.2, metavar="E",
+                   help="target axial strain (compression, default 0.2)")
+    t.add_argument("--seed", type=int, default=0, help="random seed of the packing (default 0)")
+    t.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    t.add_argument("--snapshot-spacing", type=float, default=0.01, metavar="DE",
+                   help="axial strain between snapshots (default 0.01)")
+    t.add_argument("--inertial-number", type=float, default=1e-3, metavar="I",
+                   help="inertial number that sets the shearing strain rate (default 1e-3)")
+    t.add_argument("--d50", type=float, default=1e-3, help="median diameter, m (default 1e-3)")
+    t.add_argument("--distribution", default="uniform", choices=("uniform", "lognormal", "mono"),
+                   help="diameter distribution (default uniform)")
+    t.add_argument("--spread", type=float, default=1.0 / 3.0,
+                   help="uniform: half-width / d50; lognormal: sigma of ln d (default 1/3)")
+    t.add_argument("--aspect", type=float, default=1.0, help="initial height / width (default 1)")
+    t.add_argument("--kappa", type=float, default=1000.0,
+                   help="stiffness scaling k = k_hat kappa sigma_c d50 (default 1000)")
+    t.add_argument("--consolidation-friction", type=float, default=0.0,
+                   help="particle friction during consolidation (default 0: dense packing)")
+    t.add_argument("--local-damping", type=float, default=0.1,
+                   help="local (Cundall) damping while shearing (default 0.1)")
+    t.add_argument("--dt-factor", type=float, default=0.1,
+                   help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
+    t.add_argument("--block-steps", type=int, default=1000,
+                   help="steps per compiled block between Python checks (default 1000)")
+    t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz")
+    t.add_argument("--overwrite", action="store_true", help="start again even if DIR holds a run")
+    t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=run_triaxial)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
