@@ -58,7 +58,8 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
 
     ``dt_spring`` is the time over which the tangential springs are incremented by the
     relative tangential velocity (the step, or 0 for a fresh evaluation that must not change
-    them). Fills ``force``, ``torque`` (n, 3), ``pair_force`` (q, 3), ``wall_fn`` (n, 6) normal
+    them). Fills ``force``, ``torque`` (n, 3), ``pair_force`` (q, 3) (rows of open pairs are
+    left as they were: read it for contacts only), ``wall_fn`` (n, 6) normal
     force magnitude of each particle–wall contact (0 if none), ``wall_force`` (6, 3) and
     ``wall_nc`` (6,) contact counts per wall; updates ``spring`` (q, 3).
     """
@@ -66,8 +67,8 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
     kn = prm[P_KN]
     kt = prm[P_KT]
     mu = prm[P_MU]
-    zn = prm[P_ZN]
-    zt = prm[P_ZT]
+    cn_fac = 2.0 * prm[P_ZN] * math.sqrt(kn)
+    ct_fac = 2.0 * prm[P_ZT] * math.sqrt(kt)
     for i in range(n):
         for a in range(3):
             force[i, a] = 0.0
@@ -80,13 +81,11 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
         d2 = pos[j, 2] - pos[i, 2]
         rs = radius[i] + radius[j]
         dist2 = d0 * d0 + d1 * d1 + d2 * d2
-        if dist2 >= rs * rs:
-            spring[p, 0] = 0.0
-            spring[p, 1] = 0.0
-            spring[p, 2] = 0.0
-            pair_force[p, 0] = 0.0
-            pair_force[p, 1] = 0.0
-            pair_force[p, 2] = 0.0
+        if dist2 >= rs * rs:  # open: forget the spring (pair_force is read only for contacts)
+            if spring[p, 0] != 0.0 or spring[p, 1] != 0.0 or spring[p, 2] != 0.0:
+                spring[p, 0] = 0.0
+                spring[p, 1] = 0.0
+                spring[p, 2] = 0.0
             continue
         dist = math.sqrt(dist2)
         n0 = d0 / dist
@@ -110,8 +109,8 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
         vt0 = vr0 - vn * n0
         vt1 = vr1 - vn * n1
         vt2 = vr2 - vn * n2
-        meff = mass[i] * mass[j] / (mass[i] + mass[j])
-        fn = kn * delta - 2.0 * zn * math.sqrt(kn * meff) * vn  # repulsive magnitude
+        sqm = math.sqrt(mass[i] * mass[j] / (mass[i] + mass[j]))  # sqrt of the reduced mass
+        fn = kn * delta - cn_fac * sqm * vn  # repulsive magnitude
         # Tangential spring: carry into the current contact frame (tilt by projection,
         # twist by the mean spin about n), keeping its magnitude, then increment.
         s0 = spring[p, 0]
@@ -146,7 +145,7 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
         s0 += vt0 * dt_spring
         s1 += vt1 * dt_spring
         s2 += vt2 * dt_spring
-        ct = 2.0 * zt * math.sqrt(kt * meff)
+        ct = ct_fac * sqm
         ft0 = kt * s0 + ct * vt0
         ft1 = kt * s1 + ct * vt1
         ft2 = kt * s2 + ct * vt2
@@ -271,6 +270,13 @@ def servo(wall_pos, wall_vel, wall_mode, wall_target, wall_force, wall_nc, wall_
         wall_vel[k] = v if k % 2 == 1 else -v
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _local_damping(f, v, alpha):
+    """Cundall's ``f - α |f| sign(v)`` written without branches: ``f (1 - α sign(f v))``."""
+    fv = f * v
+    return f * (1.0 - alpha * ((fv > 0.0) - (fv < 0.0)))
+
+
 @njit(cache=True, error_model="numpy")
 def run_block(nsteps, pos, vel, omega, force, torque, radius, mass, inv_mass, inv_inertia,
               pos_nb, pair_i, pair_j, spring, pair_force, wall_pos, wall_vel, wall_mode,
@@ -302,16 +308,8 @@ def run_block(nsteps, pos, vel, omega, force, torque, radius, mass, inv_mass, in
                 f = force[i, a]
                 t = torque[i, a]
                 if alpha > 0.0:
-                    v = vel[i, a]
-                    if v > 0.0:
-                        f -= alpha * abs(f)
-                    elif v < 0.0:
-                        f += alpha * abs(f)
-                    w = omega[i, a]
-                    if w > 0.0:
-                        t -= alpha * abs(t)
-                    elif w < 0.0:
-                        t += alpha * abs(t)
+                    f = _local_damping(f, vel[i, a], alpha)
+                    t = _local_damping(t, omega[i, a], alpha)
                 vel[i, a] += half * f * im
                 omega[i, a] += half * t * ii
                 pos[i, a] += dt * vel[i, a]
@@ -336,16 +334,8 @@ def run_block(nsteps, pos, vel, omega, force, torque, radius, mass, inv_mass, in
                 f = force[i, a]
                 t = torque[i, a]
                 if alpha > 0.0:
-                    v = vel[i, a]
-                    if v > 0.0:
-                        f -= alpha * abs(f)
-                    elif v < 0.0:
-                        f += alpha * abs(f)
-                    w = omega[i, a]
-                    if w > 0.0:
-                        t -= alpha * abs(t)
-                    elif w < 0.0:
-                        t += alpha * abs(t)
+                    f = _local_damping(f, vel[i, a], alpha)
+                    t = _local_damping(t, omega[i, a], alpha)
                 vel[i, a] += half * f * im
                 omega[i, a] += half * t * ii
         servo(wall_pos, wall_vel, wall_mode, wall_target, wall_force, wall_nc, wall_int, prm)
