@@ -91,7 +91,7 @@ def register(sub) -> None:
                    help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
     t.add_argument("--block-steps", type=int, default=1000,
                    help="steps per compiled block between Python checks (default 1000)")
-    t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz")
+    t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz (settings come from the checkpoint)")
     t.add_argument("--overwrite", action="store_true", help="start again even if DIR holds a run")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -102,14 +102,8 @@ def loose_packing(n: int = PAPER_N_PARTICLES, distribution: RadiusDistribution |
     d = dist.sample_diameters(n, rng)
     spacing = d.max() * (1.0 + gap)
     # lattice of nx * nx * nz sites, nz / nx ~ aspect, at least n sites
-    nx = max(1, int(math.floor((n / aspect) ** (1.0 / 3.0))))
-    while True:
-        nz = int(math.ceil(n / (nx * nx)))
-        if nz >= aspect * nx * 0.999 or nx == 1:
-            break
-        nx -= 1
-    while nx * nx * nz < n:
-        nz += 1
+    nx = max(1, int(round((n / aspect) ** (1.0 / 3.0))))
+    nz = int(math.ceil(n / (nx * nx)))
     ix, iy, iz = np.meshgrid(np.arange(nx), np.arange(nx), np.arange(nz), indexing="ij")
     sites = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1)[:n]
     room = 0.5 * (spacing - d)[:, None]
