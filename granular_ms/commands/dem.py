@@ -47,7 +47,7 @@ def run_triaxial(args) -> int:
         for old in out.glob("snapshot_*.npz"):
             old.unlink()
         run = TriaxialRun(cfg, out, progress=progress)
-    summary = run.run()
+    summary = run.run(stop_after_steps=args.stop_after_steps)
     print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
     log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
     return 0
@@ -91,6 +91,9 @@ def register(sub) -> None:
                    help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
     t.add_argument("--block-steps", type=int, default=1000,
                    help="steps per compiled block between Python checks (default 1000)")
+    t.add_argument("--stop-after-steps", type=int, default=None, metavar="N",
+                   help="stop (with a checkpoint) at the first block end after step N; "
+                   "continue later with --restart")
     t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz (settings come from the checkpoint)")
     t.add_argument("--overwrite", action="store_true", help="start again even if DIR holds a run")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")

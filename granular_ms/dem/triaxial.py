@@ -30,7 +30,11 @@ run reports their extremes.
 shearing), ``history.csv`` (one row per block: step, time, phase, box, wall forces, stresses,
 strains, ``p``, ``q``, ``μ``, unbalanced force, inertial number, coordination),
 ``checkpoint.npz`` (rewritten at every snapshot and every ``checkpoint_blocks`` blocks of
-consolidation) and ``run.json``. :meth:`TriaxialRun.resume` continues from the checkpoint and
+consolidation) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_steps``,
+``shear_steps``, ``dt``, ``wall_time_s``, ``particle_steps_per_s`` = n × steps / wall time,
+``peak_q`` (Pa), ``peak_mu``, ``axial_strain_at_peak_q``, ``final_mu``, ``final_eps_v``,
+``max_inertial_number`` and ``max_unbalanced_force`` over the shearing blocks,
+``final_unbalanced_force``, the consolidated state, the contact law and the configuration). :meth:`TriaxialRun.resume` continues from the checkpoint and
 gives bit-identical results: blocks are scheduled on absolute step numbers and the engine is
 serial (one rank), hence deterministic for a seed.
 """
@@ -39,7 +43,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
 import json
 import logging
 import math
