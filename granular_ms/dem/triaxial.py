@@ -27,8 +27,10 @@ and the unbalanced-force ratio (mean resultant force per particle / mean contact
 run reports their extremes.
 
 **Output** (directory ``out``): ``snapshot_NNNN.npz`` (grain-scale format, stage 0 = start of
-shearing), ``history.csv`` (one row per block: step, time, phase, box, wall forces, stresses,
-strains, ``p``, ``q``, ``μ``, unbalanced force, inertial number, coordination),
+shearing), ``history.csv`` (one row per block: step, time, phase, box, outward wall pushes (N), wall
+stresses (Pa), box strains ``eps_aa = L_a / L_a0 − 1`` and ``eps_v = V / V0 − 1`` (finite,
+from the walls; tension positive), ``p``, ``q``, ``μ``, unbalanced force, inertial number,
+coordination, solid fraction, kinetic energy),
 ``checkpoint.npz`` (rewritten at every snapshot and every ``checkpoint_blocks`` blocks of
 consolidation) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_steps``,
 ``shear_steps``, ``dt``, ``wall_time_s``, ``particle_steps_per_s`` = n × steps / wall time,
