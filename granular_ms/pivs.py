@@ -373,8 +373,17 @@ def _fmt(v: float) -> str:
     return "" if not np.isfinite(v) else repr(float(v))
 
 
-def csv_text(history: PivHistory) -> str:
-    """The CSV of one history (header, column line, one row per stage)."""
+def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None) -> str:
+    """The CSV of one history (header, column line, one row per stage).
+
+    ``extra`` columns (name → ``(s,)`` values, e.g. the LIGGGHTS ``timestep``) follow the
+    standard ones; integral values are written as integers.
+    """
+    extra = {k: np.asarray(v).reshape(-1) for k, v in (extra or {}).items()}
+    for name, values in extra.items():
+        if name in CSV_COLUMNS or values.shape != (history.num_stages,):
+            raise PivError(f"csv of {history.region}: extra column {name!r} must be new and have "
+                           f"{history.num_stages} values, found {values.shape}")
     smoothing = history.meta.get("smoothing")
     if history.meta.get("mu_source") == "stress-dilatancy":
         mu_line = f"stress-dilatancy mu = beta + mu_cv (Eq. 2.16), mu_cv = {history.meta['mu_cv']}"
@@ -395,18 +404,26 @@ def csv_text(history: PivHistory) -> str:
         f"# smoothing: {json.dumps(smoothing) if smoothing else 'none'}",
         "# s_ij: average stress components (plain, not Mandel-scaled)",
         f"# meta: {json.dumps(history.meta, sort_keys=True)}",
-        ",".join(CSV_COLUMNS),
+        ",".join(CSV_COLUMNS + tuple(extra)),
     ]
     cols = history.columns()
     for k in range(history.num_stages):
         lines.append(",".join([str(int(cols["stage"][k]))]
-                              + [_fmt(cols[c][k]) for c in CSV_COLUMNS[1:]]))
+                              + [_fmt(cols[c][k]) for c in CSV_COLUMNS[1:]]
+                              + [_fmt_extra(v[k]) for v in extra.values()]))
     return "\n".join(lines) + "\n"
 
 
-def write_csv(path: str | os.PathLike, history: PivHistory) -> Path:
-    """Write one history as CSV (atomically)."""
-    text = csv_text(history)
+def _fmt_extra(v) -> str:
+    if np.issubdtype(np.asarray(v).dtype, np.integer):
+        return str(int(v))
+    return _fmt(v)
+
+
+def write_csv(path: str | os.PathLike, history: PivHistory,
+              extra: Mapping[str, np.ndarray] | None = None) -> Path:
+    """Write one history as CSV (atomically), with optional ``extra`` columns (see csv_text)."""
+    text = csv_text(history, extra)
     return atomic_write(path, lambda fh: fh.write(text), text=True)
 
 
@@ -429,7 +446,8 @@ def read_csv(path: str | os.PathLike) -> PivHistory:
             break
     if not lines or not lines[0].startswith(f"# {FORMAT} csv"):
         raise PivError(f"PIV csv {path} line 1: expected '# {FORMAT} csv, ...'")
-    if body_start is None or tuple(lines[body_start - 1].split(",")) != CSV_COLUMNS:
+    names = tuple(lines[body_start - 1].split(",")) if body_start is not None else ()
+    if names[:len(CSV_COLUMNS)] != CSV_COLUMNS:
         raise PivError(f"PIV csv {path} line {body_start}: expected the columns "
                        f"{','.join(CSV_COLUMNS)}")
     rows = []
@@ -438,8 +456,8 @@ def read_csv(path: str | os.PathLike) -> PivHistory:
         if not line.strip():
             continue
         parts = line.split(",")
-        if len(parts) != len(CSV_COLUMNS):
-            raise PivError(f"PIV csv {path} line {lineno}: expected {len(CSV_COLUMNS)} fields, "
+        if len(parts) != len(names):
+            raise PivError(f"PIV csv {path} line {lineno}: expected {len(names)} fields, "
                            f"found {len(parts)}")
         try:
             rows.append([float(v) if v else np.nan for v in parts])
@@ -456,6 +474,10 @@ def read_csv(path: str | os.PathLike) -> PivHistory:
     for c, (i, j) in enumerate(_COMPONENTS):
         stress[:, i, j] = stress[:, j, i] = data[:, 8 + c]
     s = data.shape[0]
+    if len(names) > len(CSV_COLUMNS):  # extra columns (e.g. timestep) are kept in meta
+        meta = {**meta, "extra_columns": {
+            name: [None if not np.isfinite(v) else float(v) for v in data[:, c]]
+            for c, name in enumerate(names) if c >= len(CSV_COLUMNS)}}
     return PivHistory(
         region=header.get("region", path.stem), stage=data[:, 0].astype(np.int64),
         time=np.full(s, np.nan), strain=np.full((s, 3, 3), np.nan), stress=stress,

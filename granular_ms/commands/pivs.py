@@ -20,6 +20,8 @@ import logging
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from granular_ms.atomic import atomic_write
 from granular_ms.micro.cells import CellError
 from granular_ms.micro.history import GLOBAL, INCREMENTS, piv_histories
@@ -38,6 +40,8 @@ class Source:
     load: Callable[[argparse.Namespace], list[Snapshot]]
     add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
     help: str = ""
+    #: add a ``timestep`` column (the snapshots' step counter) to the CSVs
+    timestep_column: bool = False
 
 
 def _from_snapshots(args: argparse.Namespace) -> list[Snapshot]:
@@ -47,9 +51,38 @@ def _from_snapshots(args: argparse.Namespace) -> list[Snapshot]:
     return load_snapshots(args.snapshots)
 
 
+def _from_liggghts(args: argparse.Namespace) -> list[Snapshot]:
+    from granular_ms.liggghts import read_snapshots
+
+    if not args.atoms or not args.contacts:
+        raise SnapshotError("--from liggghts needs --atoms GLOB and --contacts GLOB")
+    return read_snapshots(args.atoms, args.contacts, args.columns, units=args.dump_units,
+                          timestep_size=args.timestep_size)
+
+
+def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("--from liggghts")
+    g.add_argument("--atoms", action="append", metavar="GLOB",
+                   help="LIGGGHTS atom dumps (dump custom: id, radius, x y z / xs ys zs / xu yu zu "
+                   "...); '*' and '%%' as in the dump name, shell globs, .gz; repeatable")
+    g.add_argument("--contacts", action="append", metavar="GLOB",
+                   help="local dumps of compute pair/gran/local (same patterns); repeatable")
+    g.add_argument("--columns", metavar="MAP",
+                   help="column map of the local dumps: the compute's keywords ('id force "
+                   "contactPoint', optionally 'ID:...') or fields 'id1=1,id2=2,fx=4,fy=5,fz=6"
+                   ",cpx=..'; default: inferred from 6, 9 or 25 columns")
+    g.add_argument("--dump-units", choices=("si", "cgs"), default="si",
+                   help="LIGGGHTS unit style of the run (default si)")
+    g.add_argument("--timestep-size", type=float, metavar="DT",
+                   help="LIGGGHTS time step, s (fills the snapshot times)")
+
+
 #: Grain-scale sources for ``--from``, by name.
 SOURCES: dict[str, Source] = {
     "snapshots": Source(_from_snapshots, help="granular-ms snapshot files (the DEM writes them)"),
+    "liggghts": Source(_from_liggghts, _liggghts_arguments,
+                       help="LIGGGHTS atom dumps (--atoms) and pair/gran/local dumps (--contacts); "
+                       "one stage per dumped timestep", timestep_column=True),
 }
 
 
@@ -115,11 +148,17 @@ def _run(args: argparse.Namespace) -> int:
     if args.elastic_below is not None:
         elastic = {k: _elastic(h, args.elastic_below) for k, h in histories.items()}
 
+    extra = {}
+    if SOURCES[args.source].timestep_column:
+        step_of = {s.stage: s.timestep for s in snaps}
+        extra = {key: {"timestep": np.array([step_of[int(k)] for k in h.stage], dtype=np.int64)}
+                 for key, h in histories.items()}
+
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     written = [save_histories(out / "pivs.npz", histories)]
     for key, h in histories.items():
-        written.append(write_csv(out / f"{key}.csv", h))
+        written.append(write_csv(out / f"{key}.csv", h, extra.get(key)))
     if elastic is not None:
         text = json.dumps({"q_max_Pa": args.elastic_below, "regions": elastic}, indent=2)
         written.append(atomic_write(out / "elastic.json", lambda fh: fh.write(text), text=True))

@@ -46,8 +46,22 @@ def _table(gamma=None, mu=None, beta=None, file: str | None = None, drive: str =
     return TableField(gamma, mu, beta, drive=drive)
 
 
+def _dem(**options) -> PIVField:
+    from granular_ms.providers.dem import dem_field
+
+    return dem_field(**options)
+
+
+def _liggghts(**options) -> PIVField:
+    from granular_ms.providers.liggghts import liggghts_field
+
+    return liggghts_field(**options)
+
+
 register("constant", _constant)
 register("table", _table)
+register("dem", _dem)
+register("liggghts", _liggghts)
 
 
 def _load_entry_points() -> None:
