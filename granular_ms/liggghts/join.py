@@ -1,7 +1,7 @@
 """Atom frames + contact frames of the same timesteps → grain-scale snapshots.
 
 For every dumped timestep (sorted; stage ``k`` is the ``k``-th of them, ``timestep`` the
-LIGGGHTS step) the particles of the atom dumps and the contacts of the local dumps are joined
+LIGGGHTS step; particle rows sorted by id) the particles of the atom dumps and the contacts of the local dumps are joined
 by particle id:
 
 - ``positions`` wrapped into the box on periodic axes; ``displacements`` are unwrapped motion
@@ -154,7 +154,7 @@ def to_snapshots(atoms: dict[int, AtomFrame], contacts: dict[int, ContactFrame],
     _check_timesteps(atoms, contacts)
     steps = sorted(atoms)
     ref = atoms[steps[0]]
-    ref_order, ref_sorted = _sorted_rows(ref)
+    _, ref_sorted = _sorted_rows(ref)
     periodic = ref.periodic
     walls = not np.all(periodic)
     if walls:
@@ -184,9 +184,7 @@ def to_snapshots(atoms: dict[int, AtomFrame], contacts: dict[int, ContactFrame],
             raise CountMismatchError(f"the particle ids of timestep {ref.timestep}",
                                      f"id {int(missing[0])} missing at timestep {ts}",
                                      f.path, f.line)
-        # rows of this frame in the order of the reference frame
-        rows = np.empty_like(order)
-        rows[ref_order] = order
+        rows = order  # snapshot rows are sorted by particle id
         pos = a.positions[rows] * length
         radii = a.radii[rows] * length
         box = a.box * length
@@ -213,8 +211,7 @@ def to_snapshots(atoms: dict[int, AtomFrame], contacts: dict[int, ContactFrame],
             raise UnknownIdError(
                 f"particle ids of the atom dumps at timestep {ts}",
                 f"id {int(flat[bad])} in a contact", path, line)
-        crow = ref_order[pos_in_sorted].reshape(-1, 2)  # rows in reference order
-        # rows of the snapshot are in the reference frame's row order
+        crow = pos_in_sorted.reshape(-1, 2)  # snapshot rows of the two particles
         x1, x2 = pos[crow[:, 0]], pos[crow[:, 1]]
         branch = _minimum_image(x2 - x1, lengths, periodic)
         r1, r2 = radii[crow[:, 0]], radii[crow[:, 1]]
@@ -228,7 +225,7 @@ def to_snapshots(atoms: dict[int, AtomFrame], contacts: dict[int, ContactFrame],
             points = x1 + unit * (r1 - 0.5 * delta)[:, None]
         snap = Snapshot(
             stage=stage, timestep=ts, time=None if timestep_size is None else ts * timestep_size,
-            ids=ref.ids,
+            ids=ref_sorted,
             positions=pos, radii=radii, displacements=unwrapped - unwrapped_ref,
             box=box.reshape(-1), periodic=periodic,
             contact_ids=cid, contact_is_wall=np.zeros(len(cid), bool),
