@@ -161,3 +161,36 @@ def test_geometry_dofs_cover_cells():
     g = compat.geometry_dofs(mesh)
     assert g.shape[1] == 8
     assert g.shape[0] >= compat.num_owned_cells(mesh)
+
+
+@pytest.mark.parametrize(
+    "cell, x, cells, volume",
+    [
+        (
+            "hexahedron",  # two unit bricks along x; node (i, j, k) is i + 3 (j + 2 k)
+            [[i, j, k] for k in (0, 1) for j in (0, 1) for i in (0, 1, 2)],
+            [[0, 1, 3, 4, 6, 7, 9, 10], [1, 2, 4, 5, 7, 8, 10, 11]],
+            2.0,
+        ),
+        ("tetrahedron", [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], [[0, 1, 2, 3]], 1 / 6),
+    ],
+)
+def test_create_mesh_from_arrays_on_rank_zero(cell, x, cells, volume):
+    """Rank 0 passes all nodes and cells, the others empty arrays; orientation is kept (det J = 1)."""
+    comm = MPI.COMM_WORLD
+    x, cells = np.array(x, dtype=float), np.array(cells, dtype=np.int64)
+    if comm.rank != 0:
+        x, cells = x[:0], cells[:0]
+    domain = compat.coordinate_domain(cell)
+    assert domain.ufl_cell().cellname() == cell and domain.geometric_dimension() == 3
+    mesh = compat.create_mesh(comm, cells, x, cell)
+    assert compat.cell_name(mesh) == cell
+    assert mesh.topology.index_map(3).size_global == comm.bcast(len(cells), root=0)
+    one = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
+    assert allsum(dolfinx.fem.assemble_scalar(compat.form(one * ufl.dx(domain=mesh)))) == pytest.approx(volume, rel=1e-14)
+    points, _ = compat.quadrature_points(mesh, 1)
+    owned = np.arange(compat.num_owned_cells(mesh), dtype=np.int32)
+    detj = compat.evaluate(compat.expression(ufl.JacobianDeterminant(mesh), points), mesh, owned)
+    assert np.allclose(detj, 1.0, rtol=0, atol=1e-13)
+    nodes = np.unique(np.concatenate(comm.allgather(mesh.geometry.x)), axis=0)
+    assert np.array_equal(nodes, np.unique(comm.bcast(x, root=0), axis=0))

@@ -122,6 +122,8 @@ def evaluate(expr, mesh, cells: np.ndarray) -> np.ndarray:
     cells = np.asarray(cells, dtype=np.int32)
     values = expr.eval(mesh, cells) if _EVAL_TAKES_MESH else expr.eval(cells)
     num_points = expr.X().shape[0] if callable(getattr(expr, "X", None)) else expr.X.shape[0]
+    if len(cells) == 0:  # a rank without cells: -1 cannot be inferred from an empty array
+        return np.zeros((0, num_points, int(np.prod(expr.ufl_expression.ufl_shape, dtype=int))))
     return np.asarray(values).reshape(len(cells), num_points, -1)
 
 
@@ -286,8 +288,8 @@ __all__ = [
     "cell_dofs",
     "cell_name",
     "coordinate_domain",
-    "create_mesh",
     "create_matrix",
+    "create_mesh",
     "create_vector",
     "evaluate",
     "expression",
