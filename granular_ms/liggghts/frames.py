@@ -244,6 +244,11 @@ def _read_frame(lines: _Lines, first: str) -> Frame:
     rows = []
     for _ in range(count):
         row = lines.next()
+        if row is None and rows and len(rows[-1].split()) != len(columns):
+            raise TruncatedDumpError(
+                f"{len(columns)} values ({' '.join(columns)}) in row {len(rows)} of the "
+                f"{count} of timestep {timestep}", f"{len(rows[-1].split())}, then the end of "
+                "the file", lines.path, lines.lineno, hint="the file is cut in the middle of a row")
         if row is None or row.startswith("ITEM:"):
             found = "the end of the file" if row is None else repr(row.strip()[:40])
             raise TruncatedDumpError(
