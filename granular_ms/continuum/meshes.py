@@ -10,7 +10,8 @@ Units are metres; z is the axial direction of the triaxial test.
 
 - :func:`cylinder` -- gmsh specimen of given diameter and height, axis z, base at z = 0, centred
   on x = y = 0: a structured O-grid of true hexahedra (a central square block and four curved
-  blocks, transfinite, recombined, extruded in layers), or an unstructured OCC tetrahedral mesh.
+  blocks, transfinite, recombined, extruded in layers), or tetrahedra from a triangulated disk
+  extruded in layers.
 - :func:`box` -- nx × ny × nz bricks (or 6 tetrahedra per brick); the paper's 8-brick DEM cube is
   ``box(comm, lengths, cells=(2, 2, 2))``.
 - :func:`grid` -- trilinear bricks whose nodes are the tensor product of three 1D coordinate
@@ -266,10 +267,16 @@ def _ogrid_cylinder(gmsh, radius: float, height: float, size: float) -> list[int
     return [tag for dim, tag in extruded if dim == 3]
 
 
-def _occ_cylinder(gmsh, radius: float, height: float) -> list[int]:
-    volume = gmsh.model.occ.addCylinder(0.0, 0.0, 0.0, 0.0, 0.0, height, radius)
-    gmsh.model.occ.synchronize()
-    return [volume]
+def _layered_tet_cylinder(gmsh, radius: float, height: float, size: float) -> list[int]:
+    """Unstructured triangles on the disk, extruded in layers; gmsh splits each prism into 3
+    tetrahedra. The lateral facets are then vertical, so that a constant confining traction
+    and a homogeneous stress are compatible on the discrete boundary, as on the hexahedra."""
+    occ = gmsh.model.occ
+    disk = occ.addDisk(0.0, 0.0, 0.0, radius, radius)
+    layers = max(1, math.ceil(height / size))
+    extruded = occ.extrude([(2, disk)], 0.0, 0.0, height, numElements=[layers], recombine=False)
+    occ.synchronize()
+    return [tag for dim, tag in extruded if dim == 3]
 
 
 def cylinder(
@@ -279,8 +286,9 @@ def cylinder(
 
     ``cell="hexahedron"``: a structured O-grid of trilinear hexahedra; with N = 4n boundary
     nodes per ring (n = ⌈πD/(4 size)⌉ ≥ 2), the cross-section is the regular N-gon inscribed in
-    the circle, so the volume is (N/2)(D/2)² sin(2π/N) · height. ``cell="tetrahedron"``: an
-    unstructured OCC mesh with element size at most ``size``. The gmsh model is built on
+    the circle, so the volume is (N/2)(D/2)² sin(2π/N) · height. ``cell="tetrahedron"``:
+    an unstructured triangulation of the disk (size at most ``size``) extruded in layers and
+    split into tetrahedra, so that the lateral facets are vertical. The gmsh model is built on
     ``rank`` and distributed over ``comm``; the facet tags come from :func:`tag_boundaries`, as
     for every mesh.
     """
@@ -301,8 +309,8 @@ def cylinder(
             options = {} if cell == "hexahedron" else {"Mesh.MeshSizeMax": size}
             try:
                 gmsh = session.enter_context(_gmsh_model(f"granular-ms-cylinder-{cell}", options))
-                volumes = _ogrid_cylinder(gmsh, radius, height, size) if cell == "hexahedron" else _occ_cylinder(
-                    gmsh, radius, height
+                volumes = (_ogrid_cylinder if cell == "hexahedron" else _layered_tet_cylinder)(
+                    gmsh, radius, height, size
                 )
                 gmsh.model.addPhysicalGroup(3, volumes, SPECIMEN)
                 gmsh.model.mesh.generate(3)
