@@ -1,0 +1,369 @@
+"""Manufactured DIC data sets: a triaxial cylinder with a planar dilatant shear band.
+
+The test bed of the DIC analysis, not a stand-in for real data: the analysis reads the files
+it writes exactly as it reads an experiment (spam TSV fields, a load curve, ``dic.json``) and
+never sees the answer, which goes to ``truth.json`` for the tests.
+
+The manufactured test (tension positive, z axial, SI units):
+
+1. **elastic stages** (``elastic_stages``): homogeneous triaxial compression at constant
+   confining pressure, Young's modulus E and Poisson's ratio ν: Δε_a = −ε_y/n per stage up to
+   ε_y = q_y/E, Δε_r = −ν Δε_a; q = E |ε_a|. q_y is the deviator at which −q/p = μ_cv.
+2. **homogeneous plastic stages** (``hardening_stages``): Δε_a = ``hardening_increment`` per
+   stage, the radial strain chosen so that Δε_v/Δε_s = β(γ) exactly (γ the accumulated Δε_s at
+   mid-increment), the prescribed dilatancy curve; the last one is the peak stage.
+3. **localised stages** (``band_stages``): all further deformation in a planar band of
+   thickness t, normal n (dip ``band_dip`` of the plane from horizontal, dip direction
+   ``band_azimuth`` from x), through the specimen centre. The block above slides by
+   J = Δg m + Δn n (m the down-dip direction in the plane), the block below stays, and the
+   displacement varies linearly across the band, so the band strain is uniform with
+   Δε_s = ``band_increment`` and Δε_v/Δε_s = β(γ_band); the last stage is at critical state
+   (β = 0, isochoric shearing).
+
+The load curve follows stress–dilatancy, μ = −q/p = μ_cv + β (2.16), at constant confining
+pressure (p = −σ_c − q/3, so q = 3μσ_c/(3 − μ)), with ``records_per_stage`` records per stage
+interval (linear in the elastic part, monotone cubic after the onset).
+
+The DIC grid is a regular grid of nodes ``spacing`` voxels apart over an image wider than the
+specimen. Nodes outside the specimen have returnStatus −5 (outside the mask); ``bad_nodes``
+random nodes inside have a failed status (1, −1, −2, −3, some with NaN displacements); nodes
+within half a spacing of the membrane or the platens carry spurious displacements (DIC windows
+overlapping the boundary) with a good status; every good node gets Gaussian noise of
+``noise`` voxels per component and file. The files are written as spam-ldic TSV (voxels, Z Y X
+order), incremental (default) or total.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from granular_ms.atomic import atomic_write
+from granular_ms.dic.dataset import DESCRIPTION, LOAD_CURVE, STAGE_PREFIX
+from granular_ms.dic.errors import DicError
+from granular_ms.dic.readers import loadcurve
+
+log = logging.getLogger(__name__)
+
+TRUTH = "truth.json"
+#: Header of a current spam-ldic TSV, as spam writes it.
+SPAM_LDIC_HEADER = ("NodeNumber", "Zpos", "Ypos", "Xpos", "Fzz", "Fzy", "Fzx", "Zdisp", "Fyz",
+                    "Fyy", "Fyx", "Ydisp", "Fxz", "Fxy", "Fxx", "Xdisp", "pixelSearchCC",
+                    "returnStatus", "error", "deltaPhiNorm", "iterations")
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Parameters of a manufactured data set (lengths m, stresses Pa, strains tension positive)."""
+
+    diameter: float = 0.011
+    height: float = 0.022
+    voxel_size: float = 20e-6
+    spacing: int = 50                     # node spacing, voxels
+    confining: float = 100e3
+    young: float = 60e6
+    poisson: float = 0.3
+    mu_cv: float = 1.2
+    elastic_stages: int = 2
+    hardening_stages: int = 3
+    hardening_increment: float = -0.01    # Δε_a per homogeneous plastic stage
+    band_stages: int = 5
+    band_increment: float = 0.05          # Δε_s in the band per localised stage
+    band_dip: float = 60.0                # degrees, plane from horizontal
+    band_azimuth: float = 0.0             # degrees, dip direction from x
+    band_thickness: float = 0.003
+    beta_gamma: tuple = (0.0, 0.03, 0.08, 0.16, 0.26)
+    beta_values: tuple = (0.0, 0.5, 0.35, 0.12, 0.0)
+    noise: float = 0.02                   # voxels, per component and file
+    bad_nodes: int = 12
+    spurious: float = 2.0                 # voxels, amplitude of the boundary garbage
+    records_per_stage: int = 10
+    displacements: str = "incremental"
+    seed: int = 0
+
+    def __post_init__(self):
+        checks = [
+            (self.diameter > 0 and self.height > 0, "diameter and height must be > 0"),
+            (self.voxel_size > 0, "voxel_size must be > 0"),
+            (int(self.spacing) == self.spacing and self.spacing >= 2, "spacing must be an integer >= 2 voxels"),
+            (self.young > 0 and -1 < self.poisson < 0.5, "need young > 0 and -1 < poisson < 0.5"),
+            (0 < self.mu_cv < 3, "mu_cv must lie in (0, 3)"),
+            (self.elastic_stages >= 1, "elastic_stages must be >= 1"),
+            (self.hardening_stages >= 1, "hardening_stages must be >= 1"),
+            (self.band_stages >= 2, "band_stages must be >= 2 (the last is at critical state)"),
+            (self.hardening_increment < 0, "hardening_increment is an axial strain increment, < 0 in compression"),
+            (self.band_increment > 0, "band_increment must be > 0"),
+            (0 < self.band_dip < 90, "band_dip must lie in (0, 90) degrees"),
+            (self.band_thickness > 0, "band_thickness must be > 0"),
+            (len(self.beta_gamma) == len(self.beta_values) >= 2, "beta_gamma and beta_values need equal lengths >= 2"),
+            (bool(np.all(np.diff(self.beta_gamma) > 0)), "beta_gamma must increase"),
+            (float(np.max(np.abs(self.beta_values))) < 1.5, "|beta| must stay below 1.5"),
+            (self.noise >= 0 and self.bad_nodes >= 0 and self.spurious >= 0, "noise, bad_nodes, spurious must be >= 0"),
+            (self.records_per_stage >= 1, "records_per_stage must be >= 1"),
+            (self.displacements in ("incremental", "total"), "displacements must be 'incremental' or 'total'"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise DicError(f"synthesize: {message}")
+
+    def beta(self, gamma: float) -> float:
+        """The prescribed dilatancy β(γ) (linear in the table, held at the ends)."""
+        return float(np.interp(gamma, self.beta_gamma, self.beta_values))
+
+    def q_of_mu(self, mu: float) -> float:
+        """Deviator at friction μ in a triaxial test at confining σ_c: 3μσ_c/(3 − μ)."""
+        return 3.0 * mu * self.confining / (3.0 - mu)
+
+
+@dataclass
+class _Stage:
+    kind: str
+    strain: np.ndarray | None = None      # homogeneous increment (3, 3)
+    jump: np.ndarray | None = None        # band: displacement of the upper block (3,)
+    beta: float = 0.0                     # PIV truth
+    beta_kinematic: float = 0.0           # Δε_v/Δε_s of the increment
+    d_gamma: float = 0.0
+    gamma: float = 0.0                    # accumulated γ of the band material at the end
+    d_axial: float = 0.0
+    q: float = 0.0
+
+
+def _homogeneous(a: float, beta: float) -> tuple[np.ndarray, float]:
+    """Triaxial increment diag(r, r, a) with Δε_v/Δε_s = β; returns it and its Δε_s."""
+    d = -3.0 * a / (2.0 - 2.0 * beta / 3.0)
+    r = a + d
+    return np.diag([r, r, a]), 2.0 * d / 3.0
+
+
+def plan(spec: Spec) -> tuple[list[_Stage], dict]:
+    """The kinematics of every stage and the band geometry (nothing random here)."""
+    alpha, phi = np.radians(spec.band_dip), np.radians(spec.band_azimuth)
+    normal = np.array([np.sin(alpha) * np.cos(phi), np.sin(alpha) * np.sin(phi), np.cos(alpha)])
+    down_dip = np.array([np.cos(alpha) * np.cos(phi), np.cos(alpha) * np.sin(phi), -np.sin(alpha)])
+    stages: list[_Stage] = []
+    q_y = spec.q_of_mu(spec.mu_cv)
+    eps_y = q_y / spec.young
+    gamma = 0.0
+    nu = spec.poisson
+    for _ in range(spec.elastic_stages):
+        a = -eps_y / spec.elastic_stages
+        inc = np.diag([-nu * a, -nu * a, a])
+        dg = 2.0 / 3.0 * (1 + nu) * abs(a)
+        gamma += dg
+        stages.append(_Stage("elastic", strain=inc, beta=0.0,
+                             beta_kinematic=float(np.trace(inc)) / dg, d_gamma=dg, gamma=gamma,
+                             d_axial=a))
+    for _ in range(spec.hardening_stages):
+        a = spec.hardening_increment
+        beta = spec.beta(gamma)
+        for _ in range(20):  # β at mid-increment: a fixed point, converged to round-off
+            inc, dg = _homogeneous(a, beta)
+            beta_new = spec.beta(gamma + 0.5 * dg)
+            if abs(beta_new - beta) < 1e-14:
+                break
+            beta = beta_new
+        inc, dg = _homogeneous(a, beta)
+        gamma += dg
+        stages.append(_Stage("homogeneous", strain=inc, beta=beta, beta_kinematic=beta,
+                             d_gamma=dg, gamma=gamma, d_axial=a))
+    t = spec.band_thickness
+    for k in range(spec.band_stages):
+        des = spec.band_increment
+        critical = k == spec.band_stages - 1
+        beta = 0.0 if critical else spec.beta(gamma + 0.5 * des)
+        dn = beta * des * t
+        dg = t * des * np.sqrt(3.0 * (1.0 - 4.0 * beta**2 / 9.0))
+        jump = dg * down_dip + dn * normal
+        gamma += des
+        stages.append(_Stage("critical" if critical else "band", jump=jump, beta=beta,
+                             beta_kinematic=beta, d_gamma=des, gamma=gamma,
+                             d_axial=float(jump[2]) / spec.height))
+    # load curve values at the stages: elastic line, then stress-dilatancy
+    for i, st in enumerate(stages):
+        ea = sum(s.d_axial for s in stages[:i + 1])
+        st.q = spec.young * abs(ea) if st.kind == "elastic" else spec.q_of_mu(spec.mu_cv + st.beta)
+    peak = spec.elastic_stages + spec.hardening_stages
+    qs = [s.q for s in stages]
+    if int(np.argmax(qs)) + 1 != peak:
+        raise DicError(f"synthesize: with this beta curve the largest q is at stage "
+                       f"{int(np.argmax(qs)) + 1}, not at the last homogeneous stage {peak}; the "
+                       "band forms at the peak, so beta must fall after it")
+    geometry = {"normal": normal, "down_dip": down_dip, "thickness": t}
+    return stages, geometry
+
+
+class _Field:
+    """The displacement increment of each stage as a function of position (m)."""
+
+    def __init__(self, spec: Spec, stages: list[_Stage], geometry: dict, base: np.ndarray,
+                 centre: np.ndarray):
+        self.spec, self.stages, self.geometry = spec, stages, geometry
+        self.base, self.centre = base, centre
+
+    def increment(self, k: int, x: np.ndarray) -> np.ndarray:
+        st = self.stages[k - 1]
+        if st.strain is not None:
+            return (x - self.base) @ st.strain.T
+        t = self.geometry["thickness"]
+        xi = (x - self.centre) @ self.geometry["normal"]
+        ramp = np.clip((xi + 0.5 * t) / t, 0.0, 1.0)
+        return ramp[:, None] * st.jump[None, :]
+
+    def gradient(self, k: int, x: np.ndarray) -> np.ndarray:
+        """∂(Δu)_i/∂x_j by central differences, ``(n, 3, 3)``."""
+        h = 1e-3 * self.spec.spacing * self.spec.voxel_size
+        g = np.empty((x.shape[0], 3, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = h
+            g[:, :, j] = (self.increment(k, x + e) - self.increment(k, x - e)) / (2 * h)
+        return g
+
+
+def write_spam_tsv(path: Path, node_zyx_vox: np.ndarray, disp_zyx_vox: np.ndarray,
+                   grad_zyx: np.ndarray, status: np.ndarray, cc: np.ndarray, error: np.ndarray,
+                   delta: np.ndarray, iterations: np.ndarray) -> Path:
+    """A spam-ldic TSV (the header of :data:`SPAM_LDIC_HEADER`, values as spam formats them)."""
+    n = node_zyx_vox.shape[0]
+    f = np.eye(3)[None] + grad_zyx
+    cols = [np.arange(n), node_zyx_vox[:, 0], node_zyx_vox[:, 1], node_zyx_vox[:, 2]]
+    for i in range(3):
+        cols += [f[:, i, 0], f[:, i, 1], f[:, i, 2], disp_zyx_vox[:, i]]
+    cols += [cc, status, error, delta, iterations]
+    table = np.column_stack(cols)
+    return atomic_write(path, lambda fh: np.savetxt(fh, table, fmt="%.7f", delimiter="\t",
+                                                    header="\t".join(SPAM_LDIC_HEADER),
+                                                    comments=""), text=True)
+
+
+def synthesize(out_dir: str | Path, spec: Spec = Spec()) -> dict:
+    """Write a manufactured data set into ``out_dir``; returns the truth (also in truth.json)."""
+    out = Path(out_dir)
+    rng = np.random.default_rng(spec.seed)
+    stages, geometry = plan(spec)
+    vs, s = spec.voxel_size, int(spec.spacing)
+    radius_v, height_v = 0.5 * spec.diameter / vs, spec.height / vs
+    # image frame (voxels): the grid overhangs the specimen by about 1.5 spacings everywhere;
+    # the specimen is placed off the node lattice on purpose
+    n_xy = int(np.ceil((2 * radius_v + 3 * s) / s)) + 1
+    n_z = int(np.ceil((height_v + 3 * s) / s)) + 1
+    start = 2 * s
+    axis_v = np.array([start + 0.5 * (n_xy - 1) * s + 0.3 * s, start + 0.5 * (n_xy - 1) * s - 0.2 * s])
+    z_bottom_v = start + 0.5 * ((n_z - 1) * s - height_v) + 0.15 * s
+    xs = start + s * np.arange(n_xy)
+    zs = start + s * np.arange(n_z)
+    # spam order: Z slowest, then Y, then X
+    zz, yy, xx = np.meshgrid(zs, xs, xs, indexing="ij")
+    nodes_zyx = np.column_stack([zz.ravel(), yy.ravel(), xx.ravel()]).astype(float)
+    nodes = nodes_zyx[:, ::-1] * vs  # x, y, z in m
+    centre_xy = axis_v * vs
+    z_bottom, z_top = z_bottom_v * vs, (z_bottom_v + height_v) * vs
+    r = np.hypot(nodes[:, 0] - centre_xy[0], nodes[:, 1] - centre_xy[1])
+    dist = np.minimum.reduce([0.5 * spec.diameter - r, nodes[:, 2] - z_bottom, z_top - nodes[:, 2]])
+    inside = dist > 0
+    spurious = inside & (dist < 0.5 * s * vs)
+    interior = np.flatnonzero(dist > 1.5 * s * vs)
+    if spec.bad_nodes > interior.size:
+        raise DicError(f"synthesize: {spec.bad_nodes} bad nodes asked, only {interior.size} "
+                       "interior nodes")
+    bad = rng.choice(interior, size=spec.bad_nodes, replace=False)
+    base = np.array([centre_xy[0], centre_xy[1], z_bottom])
+    centre = np.array([centre_xy[0], centre_xy[1], 0.5 * (z_bottom + z_top)])
+    kin = _Field(spec, stages, geometry, base, centre)
+
+    n = nodes.shape[0]
+    total = np.zeros((n, 3))
+    written = []
+    n_st = len(stages)
+    for k in range(1, n_st + 1):
+        du = kin.increment(k, nodes)
+        grad = kin.gradient(k, nodes)
+        total = total + du
+        field = (total if spec.displacements == "total" else du).copy()
+        if spec.displacements == "total":
+            grad = sum(kin.gradient(j, nodes) for j in range(1, k + 1))
+        field += rng.normal(scale=spec.noise * vs, size=field.shape)
+        field[spurious] += rng.uniform(-spec.spurious, spec.spurious, size=(int(spurious.sum()), 3)) * vs
+        status = np.full(n, 2.0)
+        status[~inside] = -5.0
+        field[~inside] = 0.0
+        bad_status = rng.choice([1.0, -1.0, -2.0, -3.0], size=bad.size)
+        status[bad] = bad_status
+        field[bad] = rng.normal(scale=3.0, size=(bad.size, 3)) * vs
+        field[bad[bad_status == -1.0]] = np.nan  # diverged: spam writes no displacement
+        cc = np.where(inside, rng.uniform(0.9, 0.99, n), 0.0)
+        error = np.where(inside, rng.uniform(1.0, 5.0, n), np.inf).round(7)
+        error[~np.isfinite(error)] = 0.0
+        delta = np.where(status == 2.0, rng.uniform(1e-5, 1e-3, n), 0.0)
+        iters = np.where(inside, rng.integers(2, 20, n), 0).astype(float)
+        iters[status == 1.0] = 50.0
+        # spam order: Z Y X, voxels; F = I + ∇u with rows/columns in z, y, x order
+        grad_zyx = grad[:, ::-1, ::-1]
+        path = out / f"{STAGE_PREFIX}{k:02d}.tsv"
+        write_spam_tsv(path, nodes_zyx, field[:, ::-1] / vs, grad_zyx, status, cc, error, delta,
+                       iters)
+        written.append(path)
+
+    # load curve: records between the stages, stage rows on them
+    ea_st = np.concatenate([[0.0], np.cumsum([st.d_axial for st in stages])])
+    q_st = np.concatenate([[0.0], [st.q for st in stages]])
+    y = spec.elastic_stages
+    m = spec.records_per_stage
+    rec_stage, rec_ea, rec_q = [0], [0.0], [0.0]
+    from scipy.interpolate import PchipInterpolator
+
+    plastic = PchipInterpolator(-ea_st[y:], q_st[y:])
+    for k in range(1, n_st + 1):
+        for j in range(1, m + 1):
+            e = ea_st[k - 1] + (ea_st[k] - ea_st[k - 1]) * j / m
+            rec_ea.append(e)
+            rec_q.append(spec.young * abs(e) if k <= y else float(plastic(-e)))
+            rec_stage.append(k if j == m else -1)
+    rec_q[-1] = q_st[-1]
+    loadcurve.write(out / LOAD_CURVE, rec_stage, rec_ea, np.maximum(rec_q, 0.0),
+                    comment="manufactured triaxial test (granular-ms dic synthesize)")
+    description = {"displacements": spec.displacements, "voxel_size": vs,
+                   "confining": spec.confining, "format": "spam",
+                   "description": "manufactured DIC data set: triaxial cylinder with a planar "
+                                  "dilatant shear band (granular-ms dic synthesize)"}
+    atomic_write(out / DESCRIPTION, lambda fh: fh.write(json.dumps(description, indent=2) + "\n"),
+                 text=True)
+    truth = {
+        "spec": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(spec).items()},
+        "specimen": {"centre_x": float(centre_xy[0]), "centre_y": float(centre_xy[1]),
+                     "radius": 0.5 * spec.diameter, "z_bottom": float(z_bottom),
+                     "z_top": float(z_top)},
+        "band": {"point": centre.tolist(), "normal": geometry["normal"].tolist(),
+                 "down_dip": geometry["down_dip"].tolist(), "thickness": geometry["thickness"]},
+        "mu_cv": spec.mu_cv, "young_modulus": spec.young,
+        "shear_modulus": spec.young / (2 * (1 + spec.poisson)), "poisson": spec.poisson,
+        "onset_q": spec.q_of_mu(spec.mu_cv),
+        "peak_stage": spec.elastic_stages + spec.hardening_stages,
+        "last_elastic_stage": spec.elastic_stages,
+        "critical_stage": n_st,
+        "stages": [{"stage": 0, "kind": "initial", "beta": 0.0, "gamma": 0.0,
+                    "axial_strain": 0.0, "q": 0.0}]
+                  + [{"stage": k, "kind": st.kind, "beta": st.beta,
+                      "beta_kinematic": st.beta_kinematic, "d_gamma": st.d_gamma,
+                      "gamma": st.gamma, "axial_strain": float(ea_st[k]), "q": float(st.q)}
+                     for k, st in enumerate(stages, start=1)],
+        "nodes": {"total": int(n), "outside": int((~inside).sum()), "bad_inside": int(bad.size),
+                  "spurious": int(spurious.sum()), "grid": [n_xy, n_xy, n_z]},
+        "files": [p.name for p in written],
+    }
+    atomic_write(out / TRUTH, lambda fh: fh.write(json.dumps(truth, indent=2) + "\n"), text=True)
+    log.info("manufactured data set in %s: %d stages, %d nodes (%d outside, %d bad inside, %d "
+             "spurious), peak stage %d", out, n_st, n, truth["nodes"]["outside"], bad.size,
+             truth["nodes"]["spurious"], truth["peak_stage"])
+    return truth
+
+
+def band_mask(points: np.ndarray, truth: dict) -> np.ndarray:
+    """``(n,)`` true for points inside the manufactured band (from ``truth.json``)."""
+    b = truth["band"]
+    xi = (np.asarray(points, float) - np.array(b["point"])) @ np.array(b["normal"])
+    return np.abs(xi) <= 0.5 * b["thickness"]
