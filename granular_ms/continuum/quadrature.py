@@ -108,6 +108,10 @@ class MaterialPoints:
         """Global bounding box of the mesh ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``, m."""
         x = self.mesh.geometry.x
         comm = self.mesh.comm
-        lo = comm.allreduce(x.min(axis=0) if len(x) else np.full(3, np.inf), op=MPI.MIN)
-        hi = comm.allreduce(x.max(axis=0) if len(x) else np.full(3, -np.inf), op=MPI.MAX)
+        # buffer reductions: the pickle-based allreduce cannot take MIN/MAX of arrays
+        lo_local = np.ascontiguousarray(x[:, :3].min(axis=0) if len(x) else np.full(3, np.inf))
+        hi_local = np.ascontiguousarray(x[:, :3].max(axis=0) if len(x) else np.full(3, -np.inf))
+        lo, hi = np.empty(3), np.empty(3)
+        comm.Allreduce(lo_local, lo, op=MPI.MIN)
+        comm.Allreduce(hi_local, hi, op=MPI.MAX)
         return np.array([lo, hi])
