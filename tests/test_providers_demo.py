@@ -1,0 +1,36 @@
+"""demos/custom_provider.py: a user-written provider, registered by name, drives a continuum run."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("dolfinx")
+
+DEMO = Path(__file__).parents[1] / "demos" / "custom_provider.py"
+
+
+def load_demo():
+    spec = importlib.util.spec_from_file_location("custom_provider_demo", DEMO)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_custom_provider_demo(tmp_path):
+    demo = load_demo()
+    from granular_ms import providers
+
+    assert "softening" in providers.available()
+    summary = demo.main(tmp_path)
+    assert summary["steps"] == 20
+    # pinned figure of the demo
+    assert summary["final_q"] == pytest.approx(129148, rel=1e-3)
+    # softening: the final q is the limit deviator q_f = 3 μ σ_c / (3 − μ) of a μ between μ_cv
+    # and μ_peak, and lies below the peak
+    sc = demo.CONFIG["loading"]["confining"]
+    mu = 3 * summary["final_q"] / (3 * sc + summary["final_q"])
+    assert demo.CONFIG["provider"]["mu_cv"] < mu < demo.CONFIG["provider"]["mu_peak"]
+    assert summary["final_q"] < summary["peak_q"]
