@@ -94,8 +94,9 @@ class MaterialPoints:
     def average(self, values: np.ndarray) -> np.ndarray:
         """Volume average over the whole mesh (all ranks) of per-point ``values`` ``(n, ...)``."""
         comm = self.mesh.comm
-        local = np.tensordot(self.volumes, values, axes=(0, 0))
-        total = comm.allreduce(np.asarray(local, dtype=float), op=MPI.SUM)
+        local = np.ascontiguousarray(np.tensordot(self.volumes, values, axes=(0, 0)), dtype=float)
+        total = np.empty_like(local)
+        comm.Allreduce(local, total, op=MPI.SUM)
         return total / comm.allreduce(float(self.volumes.sum()), op=MPI.SUM)
 
     def cell_means(self, values: np.ndarray) -> np.ndarray:
