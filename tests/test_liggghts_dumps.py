@@ -8,7 +8,6 @@ contacts) must match LIGGGHTS' own ``compute stress/atom pair`` summed over the 
 from __future__ import annotations
 
 import gzip
-import logging
 import shutil
 
 import numpy as np
@@ -17,11 +16,9 @@ from liggghts_case import TIMESTEPS, reference_stress, run
 
 from granular_ms.cli import main
 from granular_ms.liggghts import read_contacts, read_snapshots
-from granular_ms.micro.stress import average_stress, cell_stresses
 from granular_ms.micro.cells import octants
+from granular_ms.micro.stress import average_stress, cell_stresses
 from granular_ms.pivs import CSV_COLUMNS, read_csv
-
-log = logging.getLogger(__name__)
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ pytest.importorskip("dolfinx")
 from granular_ms import config, providers  # noqa: E402
 from granular_ms.continuum import meshes  # noqa: E402
 from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver  # noqa: E402
-from granular_ms.micro import load_snapshots, octants, piv_histories  # noqa: E402
+from granular_ms.micro import load_snapshots, piv_histories  # noqa: E402
 from granular_ms.multiscale import run_triaxial  # noqa: E402
 
 DEM = {"n_particles": 200, "axial_strain": 0.03, "snapshot_spacing": 0.005,

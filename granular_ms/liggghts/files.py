@@ -42,7 +42,7 @@ def expand(patterns: str | os.PathLike | Iterable[str | os.PathLike], what: str 
     found: dict[str, Path] = {}
     for pattern in patterns:
         text = str(pattern).replace("%", "*")
-        matches = [Path(p) for p in glob.glob(text)] if glob.has_magic(text) else (
+        matches = [Path(p) for p in glob.glob(text)] if any(c in text for c in "*?[") else (
             [Path(text)] if Path(text).exists() else [])
         matches = [p for p in matches if p.is_file()]
         if not matches:
