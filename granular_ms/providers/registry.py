@@ -58,8 +58,15 @@ def _liggghts(**options) -> PIVField:
     return liggghts_field(**options)
 
 
+def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVField:
+    from granular_ms.providers.dic import DicField
+
+    return DicField.from_directory(analysis, frame=frame, drive=drive)
+
+
 register("constant", _constant)
 register("table", _table)
+register("dic", _dic)
 register("dem", _dem)
 register("liggghts", _liggghts)
 

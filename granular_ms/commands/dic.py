@@ -1,0 +1,230 @@
+"""``granular-ms dic``: 3D-DIC experiments — manufactured data sets and their analysis.
+
+``granular-ms dic synthesize OUT [options]`` writes a manufactured data set (a triaxial
+cylinder with a planar dilatant shear band, :mod:`granular_ms.dic.synthesize`) into ``OUT``:
+``stage_01.tsv`` … (spam-ldic TSV), ``load_curve.csv``, ``dic.json`` and ``truth.json`` (the
+answer, which the analysis never reads).
+
+``granular-ms dic analyse DIR --out OUT [options]`` reads a data set (layout in
+:mod:`granular_ms.dic.dataset`: ``DIR/stage_K.tsv|csv`` for K = 1..N, ``DIR/load_curve.csv``,
+optional ``DIR/dic.json``) and writes into ``OUT``:
+
+- ``elements_stage_K.csv`` per stage (``x, y, z, eps_v, eps_s, beta, in_band, element, gamma,
+  eps_v_total``, see :mod:`granular_ms.dic.output`);
+- ``band_beta.csv`` (``stage, eps_s_global, beta_band, beta_outside, ...``);
+- ``calibration.json`` (``mu_cv``, ``shear_modulus``, ``poisson``, ``dropped_nodes``,
+  ``band_elements``, peak/elastic/critical stages, cropping report, specimen geometry, ...);
+- ``dic.png`` (accumulated ε_s and β maps, β curves, load curve);
+- ``strain_fields.xdmf`` + ``.h5`` (per-stage cell fields on the DIC brick mesh; needs dolfinx).
+
+Everything is computed before the first file is written, and each file is written atomically.
+``OUT/calibration.json`` is what the ``dic`` provider reads (``[provider] name = "dic"``,
+``analysis = "OUT"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from granular_ms.dic.errors import DicError
+
+log = logging.getLogger(__name__)
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers, found {text!r}")
+    if len(values) != n:
+        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers, found {text!r}")
+    return values
+
+
+def register(sub) -> None:
+    p = sub.add_parser("dic", help="3D-DIC experiments: manufactured data sets and their analysis",
+                       description=__doc__.split("\n\n")[0])
+    dsub = p.add_subparsers(dest="dic_command", metavar="ACTION")
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    s = dsub.add_parser("synthesize", help="write a manufactured DIC data set",
+                        description="A triaxial cylinder with a planar dilatant shear band whose "
+                        "kinematics follow a prescribed beta(gamma) curve; spam TSV fields, load "
+                        "curve, dic.json and truth.json. SI units, tension positive.")
+    from granular_ms.dic.synthesize import Spec
+
+    d = Spec()
+    s.add_argument("out", type=Path, metavar="OUT", help="output directory")
+    s.add_argument("--diameter", type=float, default=d.diameter, help=f"m (default {d.diameter})")
+    s.add_argument("--height", type=float, default=d.height, help=f"m (default {d.height})")
+    s.add_argument("--voxel-size", type=float, default=d.voxel_size, help=f"m (default {d.voxel_size})")
+    s.add_argument("--spacing", type=int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
+    s.add_argument("--confining", type=float, default=d.confining, help=f"Pa (default {d.confining:g})")
+    s.add_argument("--young", type=float, default=d.young, help=f"Pa (default {d.young:g})")
+    s.add_argument("--poisson", type=float, default=d.poisson, help=f"(default {d.poisson})")
+    s.add_argument("--mu-cv", type=float, default=d.mu_cv, help=f"(default {d.mu_cv})")
+    s.add_argument("--elastic-stages", type=int, default=d.elastic_stages)
+    s.add_argument("--hardening-stages", type=int, default=d.hardening_stages)
+    s.add_argument("--hardening-increment", type=float, default=d.hardening_increment,
+                   help=f"axial strain per homogeneous plastic stage, < 0 (default {d.hardening_increment})")
+    s.add_argument("--band-stages", type=int, default=d.band_stages,
+                   help=f"localised stages, the last at critical state (default {d.band_stages})")
+    s.add_argument("--band-increment", type=float, default=d.band_increment,
+                   help=f"band deviatoric strain per localised stage (default {d.band_increment})")
+    s.add_argument("--band-dip", type=float, default=d.band_dip, help=f"degrees (default {d.band_dip})")
+    s.add_argument("--band-azimuth", type=float, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
+    s.add_argument("--band-thickness", type=float, default=d.band_thickness, help=f"m (default {d.band_thickness})")
+    s.add_argument("--beta-curve", type=str, default=None, metavar="G:B,G:B,...",
+                   help="prescribed beta(gamma) table (default "
+                   + ",".join(f"{g:g}:{b:g}" for g, b in zip(d.beta_gamma, d.beta_values)) + ")")
+    s.add_argument("--noise", type=float, default=d.noise, help=f"voxels (default {d.noise})")
+    s.add_argument("--bad-nodes", type=int, default=d.bad_nodes, help=f"(default {d.bad_nodes})")
+    s.add_argument("--spurious", type=float, default=d.spurious,
+                   help=f"boundary garbage amplitude, voxels (default {d.spurious})")
+    s.add_argument("--total", action="store_true", help="write total instead of incremental fields")
+    s.add_argument("--seed", type=int, default=d.seed)
+    s.set_defaults(func=run_synthesize)
+
+    a = dsub.add_parser("analyse", aliases=["analyze"], help="element strains, band, beta curves, calibration",
+                        description="Analyse a DIC data set: element strains (Eq. 3.1), shear band, "
+                        "band beta curve, mu_cv and G from the load curve. Writes "
+                        "elements_stage_K.csv, band_beta.csv, calibration.json, dic.png and "
+                        "strain_fields.xdmf into --out.")
+    a.add_argument("dir", type=Path, metavar="DIR",
+                   help="data set: stage_K.tsv|csv (K = 1..N), load_curve.csv, optional dic.json")
+    a.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
+    a.add_argument("--displacements", choices=("incremental", "total"),
+                   help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
+    a.add_argument("--format", choices=("spam", "tomowarp2", "csv"), help="default: from each header")
+    a.add_argument("--voxel-size", type=float, help="m per voxel (spam, TomoWarp2)")
+    a.add_argument("--confining", type=float, help="confining pressure, Pa (magnitude)")
+    a.add_argument("--min-status", type=float, help="spam: good nodes have returnStatus >= this")
+    a.add_argument("--min-cc", type=float, help="minimum pixel-search / TomoWarp2 correlation")
+    a.add_argument("--specimen", type=lambda t: _floats(t, 5, "--specimen"),
+                   metavar="CX,CY,R,ZBOT,ZTOP", help="specimen geometry in the DIC frame, m "
+                   "(default: estimated from the good nodes)")
+    a.add_argument("--margin", type=float, help="crop elements with a node within this distance "
+                   "of the platens or membrane, m (default: one node spacing)")
+    a.add_argument("--threshold", type=float, default=0.15,
+                   help="band: accumulated eps_s above this (default 0.15, the paper's)")
+    a.add_argument("--central", type=float, metavar="F",
+                   help="band: look only in the central region (fraction F of radius and height)")
+    a.add_argument("--average", choices=("median", "volume"), default="median",
+                   help="region beta from the element median (default) or the volume-average increment")
+    a.add_argument("--poisson", type=float, default=0.3, help="assumed Poisson's ratio (default 0.3)")
+    a.add_argument("--fit-fraction", type=float, default=0.3,
+                   help="linear part of the load curve: q <= F q_max (default 0.3)")
+    a.add_argument("--onset-tolerance", type=float, default=0.02,
+                   help="onset of plasticity: q below the line by this fraction (default 0.02)")
+    a.add_argument("--mu-cv", type=float, help="impose mu_cv instead of -q/p at the onset")
+    a.add_argument("--elastic-stages", type=int, help="impose the elastic stages 1..N")
+    a.add_argument("--critical-stage", type=int, help="first critical-state stage (default: the last; 0: none)")
+    a.add_argument("--no-xdmf", action="store_true", help="do not write strain_fields.xdmf")
+    a.add_argument("--no-plot", action="store_true", help="do not write dic.png")
+    a.set_defaults(func=run_analyse)
+
+
+def _beta_curve(text: str):
+    try:
+        pairs = [tuple(float(v) for v in item.split(":")) for item in text.split(",")]
+        if any(len(p) != 2 for p in pairs):
+            raise ValueError
+    except ValueError:
+        raise DicError(f"--beta-curve: expected GAMMA:BETA pairs separated by commas, found {text!r}") from None
+    return tuple(p[0] for p in pairs), tuple(p[1] for p in pairs)
+
+
+def run_synthesize(args) -> int:
+    from granular_ms.dic.synthesize import Spec, synthesize
+
+    try:
+        extra = {}
+        if args.beta_curve:
+            extra["beta_gamma"], extra["beta_values"] = _beta_curve(args.beta_curve)
+        spec = Spec(diameter=args.diameter, height=args.height, voxel_size=args.voxel_size,
+                    spacing=args.spacing, confining=args.confining, young=args.young,
+                    poisson=args.poisson, mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
+                    hardening_stages=args.hardening_stages,
+                    hardening_increment=args.hardening_increment, band_stages=args.band_stages,
+                    band_increment=args.band_increment, band_dip=args.band_dip,
+                    band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
+                    noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
+                    displacements="total" if args.total else "incremental", seed=args.seed, **extra)
+        truth = synthesize(args.out, spec)
+    except DicError as exc:
+        log.error("%s", exc)
+        return 1
+    print(f"manufactured data set: {len(truth['files'])} stages, {truth['nodes']['total']} nodes, "
+          f"peak stage {truth['peak_stage']}, mu_cv {truth['mu_cv']}, G {truth['shear_modulus']:.4g} Pa; "
+          f"written to {args.out}/ (answer in {args.out}/truth.json)")
+    return 0
+
+
+def run_analyse(args) -> int:
+    try:
+        from mpi4py import MPI
+
+        comm = MPI.COMM_WORLD
+    except ImportError:  # pragma: no cover - the pure analysis does not need MPI
+        comm = None
+    rank = comm.rank if comm is not None else 0
+    try:
+        written = _analyse(args, comm, rank)
+    except DicError as exc:
+        if rank == 0:
+            log.error("%s", exc)
+        return 1
+    if rank == 0:
+        for path in written:
+            print(f"wrote {path}")
+    return 0
+
+
+def _analyse(args, comm, rank):
+    from granular_ms.dic import output
+    from granular_ms.dic.analysis import analyse_dataset
+    from granular_ms.dic.dataset import open_dataset
+    from granular_ms.dic.grid import Specimen
+
+    dataset = open_dataset(args.dir, displacements=args.displacements, voxel_size=args.voxel_size,
+                           confining=args.confining, format=args.format,
+                           min_status=args.min_status, min_cc=args.min_cc)
+    specimen = None
+    if args.specimen is not None:
+        cx, cy, r, zb, zt = args.specimen
+        specimen = Specimen((cx, cy), r, zb, zt)
+    a = analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
+                        central=args.central, confining=args.confining, poisson=args.poisson,
+                        fit_fraction=args.fit_fraction, onset_tolerance=args.onset_tolerance,
+                        mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
+                        critical_stage=args.critical_stage, average=args.average)
+    out: Path = args.out
+    written = []
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        written += output.write_all(out, a)
+        if not args.no_plot:
+            from granular_ms.dic.figures import plot_analysis
+
+            written.append(plot_analysis(a, out / "dic.png", title=f"DIC analysis of {args.dir}"))
+    if comm is not None:
+        comm.Barrier()
+    if not args.no_xdmf:
+        try:
+            import dolfinx  # noqa: F401
+        except ImportError:
+            log.warning("dolfinx is not installed: strain_fields.xdmf not written")
+        else:
+            from granular_ms.dic.xdmf import write_strain_fields
+
+            written.append(write_strain_fields(out / "strain_fields.xdmf", a, comm))
+    if rank == 0:
+        c = a.calibration
+        print(f"{a.num_stages} stages, {len(a.elements)} elements kept "
+              f"({a.cropping.report['dropped_nodes']} bad nodes), {int(a.in_band.sum())} in the band; "
+              f"peak stage {c.peak_stage}, elastic stages 1..{c.last_elastic_stage}; "
+              f"mu_cv = {c.mu_cv:.4f}, G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:g}); "
+              f"beta outside frozen at {a.beta_outside[-1]:.4f}")
+    return written

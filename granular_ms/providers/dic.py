@@ -1,0 +1,188 @@
+"""The ``dic`` provider: μ and β from a DIC analysis of an experiment (Andrade et al. 2011, §3).
+
+The field answers from what ``granular-ms dic analyse`` found (or a
+:class:`~granular_ms.dic.analysis.DicAnalysis` in memory):
+
+- the DIC stage of a query is the one whose increment holds the driving γ (by default the
+  global accumulated deviatoric strain of the FE sample, matched with the DIC
+  ``eps_s_global`` of ``band_beta.csv``): γ in (γ_{k−1}, γ_k] gives stage k, held at the ends;
+- up to the peak stage the response is homogeneous: β = ``beta_all`` (the β of all kept DIC
+  elements, 0 in the elastic stages);
+- after the peak stage it splits by location: a point whose nearest DIC element centre lies in
+  the band gets ``beta_band``, any other point ``beta_outside`` (frozen at its peak-stage
+  value);
+- μ = β + μ_cv (Eq. 2.16).
+
+The FE mesh may be the DIC brick mesh or a gmsh cylinder: points are matched by location.
+``frame="specimen"`` (default) moves the DIC element centres into the frame of
+:func:`granular_ms.continuum.meshes.cylinder` (axis at x = y = 0, bottom platen at z = 0) with
+the specimen geometry of the analysis; ``frame="dic"`` keeps the DIC coordinates (for a mesh
+built on the DIC grid itself). No dolfinx here.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from granular_ms.providers.base import Drive, PointQuery, driving_gamma
+
+log = logging.getLogger(__name__)
+
+FRAMES = ("specimen", "dic")
+
+
+def _filled(values: np.ndarray, name: str, source: str) -> np.ndarray:
+    """NaN (undefined) entries take the previous defined value (0 before the first)."""
+    out = np.array(values, float)
+    last = 0.0
+    for i, v in enumerate(out):
+        if np.isfinite(v):
+            last = v
+        else:
+            log.warning("provider 'dic' (%s): %s undefined at stage %d; holding %.4g", source,
+                        name, i, last)
+            out[i] = last
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class DicField:
+    """PIV field of a DIC experiment (see the module docstring).
+
+    Attributes:
+        centres: ``(E, 3)`` DIC element centres in the FE frame, m.
+        in_band: ``(E,)`` band mask.
+        gamma: ``(N + 1,)`` γ at stages 0..N (global ε_s of the DIC), increasing.
+        beta_all, beta_band, beta_outside: ``(N + 1,)`` β per stage (after the analysis rules).
+        mu_cv: μ_cv of μ = β + μ_cv.
+        peak_stage: last stage of the homogeneous response.
+    """
+
+    centres: np.ndarray
+    in_band: np.ndarray
+    gamma: np.ndarray
+    beta_all: np.ndarray
+    beta_band: np.ndarray
+    beta_outside: np.ndarray
+    mu_cv: float
+    peak_stage: int
+    drive: Drive = "global"
+    source: str = field(default="in memory", compare=False)
+
+    def __post_init__(self):
+        from scipy.spatial import cKDTree
+
+        name = f"provider 'dic' ({self.source})"
+        centres = np.asarray(self.centres, float)
+        in_band = np.asarray(self.in_band, bool)
+        if centres.ndim != 2 or centres.shape[1] != 3 or centres.shape[0] == 0:
+            raise ValueError(f"{name}: centres must have shape (E, 3), found {centres.shape}")
+        if in_band.shape != (centres.shape[0],):
+            raise ValueError(f"{name}: in_band must have shape ({centres.shape[0]},)")
+        gamma = np.asarray(self.gamma, float)
+        if gamma.ndim != 1 or gamma.size < 2 or np.any(np.diff(gamma) < 0) or not np.all(np.isfinite(gamma)):
+            raise ValueError(f"{name}: gamma must be a finite non-decreasing list of >= 2 stages")
+        curves = {}
+        for key in ("beta_all", "beta_band", "beta_outside"):
+            v = np.asarray(getattr(self, key), float)
+            if v.shape != gamma.shape:
+                raise ValueError(f"{name}: {key} has shape {v.shape}, gamma {gamma.shape}")
+            curves[key] = _filled(v, key, self.source)
+        if not np.isfinite(self.mu_cv):
+            raise ValueError(f"{name}: mu_cv must be finite, found {self.mu_cv!r}")
+        if not 0 <= int(self.peak_stage) < gamma.size:
+            raise ValueError(f"{name}: peak_stage must lie in 0..{gamma.size - 1}")
+        if self.drive not in ("global", "local"):
+            raise ValueError(f"{name}: drive must be 'global' or 'local', found {self.drive!r}")
+        for key, value in (("centres", centres), ("in_band", in_band), ("gamma", gamma), *curves.items()):
+            object.__setattr__(self, key, value)
+        object.__setattr__(self, "_tree", cKDTree(centres))
+
+    # -- construction ---------------------------------------------------------------------
+    @classmethod
+    def from_analysis(cls, a, frame: str = "specimen", drive: Drive = "global") -> "DicField":
+        """From a :class:`~granular_ms.dic.analysis.DicAnalysis` in memory."""
+        centres = a.specimen.to_local(a.centres) if _frame(frame) == "specimen" else a.centres
+        return cls(centres, a.in_band, a.eps_s_global, a.beta_all, a.beta_band, a.beta_outside,
+                   float(a.mu_cv), int(a.peak_stage), drive=drive, source="analysis in memory")
+
+    @classmethod
+    def from_directory(cls, path: str | Path, frame: str = "specimen",
+                       drive: Drive = "global") -> "DicField":
+        """From the output directory of ``granular-ms dic analyse`` (calibration.json,
+        band_beta.csv and the last elements_stage_K.csv)."""
+        path = Path(path)
+        cal_path = path / "calibration.json"
+        try:
+            cal = json.loads(cal_path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ValueError(f"provider 'dic': {cal_path} not found; point 'analysis' at the "
+                             "--out directory of 'granular-ms dic analyse'") from None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"provider 'dic': {cal_path} line {exc.lineno}: {exc.msg}") from None
+        for key in ("mu_cv", "peak_stage", "last_stage", "specimen"):
+            if key not in cal:
+                raise ValueError(f"provider 'dic': {cal_path} lacks {key!r}")
+        band = _columns(path / "band_beta.csv")
+        elements = _columns(path / f"elements_stage_{int(cal['last_stage'])}.csv")
+        for file, cols, need in ((path / "band_beta.csv", band,
+                                  ("stage", "eps_s_global", "beta_band", "beta_outside", "beta_all")),
+                                 (path / "elements_stage_K.csv", elements, ("x", "y", "z", "in_band"))):
+            missing = [c for c in need if c not in cols]
+            if missing:
+                raise ValueError(f"provider 'dic': {file} lacks column(s) {missing}")
+        order = np.argsort(band["stage"])
+        centres = np.column_stack([elements["x"], elements["y"], elements["z"]])
+        if _frame(frame) == "specimen":
+            from granular_ms.dic.grid import Specimen
+
+            centres = Specimen.from_dict(cal["specimen"]).to_local(centres)
+        return cls(centres, elements["in_band"] > 0.5, band["eps_s_global"][order],
+                   band["beta_all"][order], band["beta_band"][order], band["beta_outside"][order],
+                   float(cal["mu_cv"]), int(cal["peak_stage"]), drive=drive, source=str(path))
+
+    # -- the PIV field ----------------------------------------------------------------------
+    def stage_of(self, gamma: np.ndarray) -> np.ndarray:
+        """DIC stage whose increment (γ_{k−1}, γ_k] holds ``gamma`` (clipped to 1..N)."""
+        n = self.gamma.size - 1
+        return np.clip(np.searchsorted(self.gamma[1:], np.asarray(gamma, float), side="left") + 1, 1, n)
+
+    def band_of(self, points: np.ndarray) -> np.ndarray:
+        """``(n,)`` true where the nearest DIC element centre is a band element."""
+        _, idx = self._tree.query(np.asarray(points, float))
+        return self.in_band[idx]
+
+    def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
+        k = self.stage_of(driving_gamma(self, query))
+        split = k > self.peak_stage
+        beta = self.beta_all[k].copy()
+        if np.any(split):
+            band = self.band_of(query.points[split])
+            beta[split] = np.where(band, self.beta_band[k[split]], self.beta_outside[k[split]])
+        return beta + self.mu_cv, beta
+
+
+def _frame(frame: str) -> str:
+    if frame not in FRAMES:
+        raise ValueError(f"provider 'dic': frame must be one of {FRAMES}, found {frame!r}")
+    return frame
+
+
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except FileNotFoundError:
+        raise ValueError(f"provider 'dic': {path} not found") from None
+    except ValueError as exc:
+        raise ValueError(f"provider 'dic': {path}: {exc}") from None
+    if data.shape[1] != len(header):
+        raise ValueError(f"provider 'dic': {path}: {len(header)} columns in the header, "
+                         f"{data.shape[1]} in the rows")
+    return {name: data[:, i] for i, name in enumerate(header)}

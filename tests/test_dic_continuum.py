@@ -1,0 +1,122 @@
+"""The dolfinx side of the DIC experiment provider: per-stage XDMF strain fields on the DIC
+brick mesh, and the ``dic`` provider driving a real continuum triaxial run on a gmsh cylinder.
+
+Runs serially and again under ``mpirun -n 2``.
+"""
+
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+pytest.importorskip("dolfinx")
+
+from granular_ms import providers  # noqa: E402
+from granular_ms.dic import output  # noqa: E402
+from granular_ms.dic.analysis import analyse_dataset  # noqa: E402
+from granular_ms.dic.dataset import open_dataset  # noqa: E402
+from granular_ms.dic.synthesize import Spec, synthesize  # noqa: E402
+
+pytestmark = pytest.mark.mpi
+COMM = MPI.COMM_WORLD
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    """A manufactured data set and its analysis files, in a directory every rank sees."""
+    root = Path(COMM.bcast(str(tmp_path_factory.mktemp("dicfe")) if COMM.rank == 0 else None))
+    if COMM.rank == 0:
+        synthesize(root / "data", Spec(seed=6))
+    COMM.Barrier()
+    a = analyse_dataset(open_dataset(root / "data"))
+    if COMM.rank == 0:
+        output.write_all(root / "out", a)
+    COMM.Barrier()
+    return root, a
+
+
+def test_xdmf_strain_fields_on_the_dic_brick_mesh(experiment):
+    import dolfinx
+
+    from granular_ms.continuum import compat, meshes
+    from granular_ms.dic.xdmf import FIELDS, element_numbers, write_strain_fields
+
+    root, a = experiment
+    path = write_strain_fields(root / "strain_fields.xdmf", a, COMM)
+    # cells are matched to DIC elements by original index, on any number of ranks
+    mesh = meshes.grid(COMM, a.grid.x, a.grid.y, a.grid.z).mesh
+    owned = compat.num_owned_cells(mesh)
+    mid = dolfinx.mesh.compute_midpoints(mesh, 3, np.arange(owned, dtype=np.int32))
+    assert np.allclose(mid, a.grid.element_centres()[element_numbers(mesh)], atol=1e-12)
+    if COMM.rank == 0:
+        assert path.exists() and path.with_suffix(".h5").exists()
+        assert not [p for p in root.iterdir() if p.name.startswith(".xdmf.")]  # no temporary left
+        tree = ET.parse(path)
+        collections = [g for g in tree.iter("Grid") if g.get("GridType") == "Collection"]
+        assert sorted(g.get("Name") for g in collections) == sorted(FIELDS)
+        for g in collections:
+            times = [float(t.get("Value")) for t in g.iter("Time")]
+            assert times == [float(k) for k in range(1, a.num_stages + 1)]
+            sizes = {d.get("Dimensions") for d in g.iter("DataItem")}
+            assert sizes == {f"{a.grid.num_elements} 1"}
+
+
+class Recorder:
+    """Wraps a PIV field and keeps every query and answer."""
+
+    def __init__(self, field):
+        self.field, self.drive, self.calls = field, field.drive, []
+
+    def __call__(self, query):
+        mu, beta = self.field(query)
+        self.calls.append((query, mu.copy(), beta.copy()))
+        return mu, beta
+
+
+def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
+    from granular_ms.continuum import meshes
+    from granular_ms.continuum.triaxial import Loading, Material, TriaxialSolver
+
+    root, a = experiment
+    out = root / "out"
+    cal = json.loads((out / "calibration.json").read_text())
+    band = output.read_csv_columns(out / "band_beta.csv")
+    elements = output.read_csv_columns(out / f"elements_stage_{cal['last_stage']}.csv")
+    s = cal["specimen"]
+    centres = np.column_stack([elements["x"] - s["centre_x"], elements["y"] - s["centre_y"],
+                               elements["z"] - s["z_bottom"]])
+    in_band = elements["in_band"] > 0.5
+
+    field = Recorder(providers.from_config({"name": "dic", "analysis": str(out)}))
+    tagged = meshes.cylinder(COMM, s["diameter"], s["height"], size=0.004)
+    solver = TriaxialSolver(tagged, Material(cal["shear_modulus"], cal["poisson"]),
+                            Loading(100e3, 0.07, 7), field)
+    try:
+        records = solver.run()
+    finally:
+        solver.close()
+    assert len(records) == 8 and records[-1].q > 0
+
+    peak, mu_cv = cal["peak_stage"], cal["mu_cv"]
+    split_calls = 0
+    for query, mu, beta in field.calls:
+        assert np.allclose(mu, beta + mu_cv, rtol=0, atol=1e-14)
+        g = query.global_gamma
+        k = int(min(max(np.searchsorted(band["eps_s_global"][1:], g, side="left") + 1, 1), cal["last_stage"]))
+        if k <= peak:  # homogeneous
+            assert np.all(beta == band["beta_all"][k])
+            continue
+        split_calls += 1
+        d2 = ((query.points[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+        near_band = in_band[np.argmin(d2, axis=1)]
+        expected = np.where(near_band, band["beta_band"][k], band["beta_outside"][k])
+        assert np.array_equal(beta, expected)
+        assert band["beta_band"][k] != band["beta_outside"][k]
+        assert COMM.allreduce(int(near_band.sum())) > 0 and COMM.allreduce(int((~near_band).sum())) > 0
+        assert np.all(beta[~near_band] == band["beta_outside"][peak])  # frozen at the peak
+    assert split_calls >= 1, f"the run never went past the DIC peak (gamma {solver.global_gamma:.4f})"
+    # the solver holds the split values of the last step at its quadrature points
+    assert np.array_equal(solver.beta, field.calls[-1][2])

@@ -1,0 +1,143 @@
+"""The ``dic`` provider: homogeneous before the peak stage, band/outside by location after it,
+μ = β + μ_cv; from files or in memory; and driving a continuum triaxial run."""
+
+import json
+
+import numpy as np
+import pytest
+
+from granular_ms import providers
+from granular_ms.providers.base import PIVField, PointQuery
+from granular_ms.providers.dic import DicField
+
+# two DIC elements on the axis: the upper one in the band
+CENTRES = np.array([[0.0, 0.0, 0.005], [0.0, 0.0, 0.015]])
+GAMMA = np.array([0.0, 0.01, 0.02, 0.04, 0.08])
+BETA_ALL = np.array([0.0, 0.0, 0.3, 0.2, 0.1])
+BETA_BAND = np.array([0.0, 0.0, 0.3, 0.25, 0.0])
+BETA_OUT = np.array([0.0, 0.0, 0.3, 0.3, 0.3])
+
+
+def _field(**kw):
+    args = dict(centres=CENTRES, in_band=np.array([False, True]), gamma=GAMMA, beta_all=BETA_ALL,
+                beta_band=BETA_BAND, beta_outside=BETA_OUT, mu_cv=1.2, peak_stage=2)
+    args.update(kw)
+    return DicField(**args)
+
+
+def _query(points, global_gamma, gamma=None):
+    points = np.asarray(points, float)
+    g = np.zeros(len(points)) if gamma is None else np.asarray(gamma, float)
+    return PointQuery(points, points, g, global_gamma, 1, np.array([[-1, -1, 0], [1, 1, 0.02]]))
+
+
+def test_stage_lookup_by_increment():
+    f = _field()
+    assert isinstance(f, PIVField) and f.drive == "global"
+    assert f.stage_of([0.0, 0.005, 0.01, 0.0100001, 0.03, 0.08, 1.0]).tolist() == [1, 1, 1, 2, 3, 4, 4]
+
+
+def test_homogeneous_before_the_peak_split_after():
+    f = _field()
+    pts = [[0.0, 0.0, 0.004], [0.001, 0.0, 0.014], [0.0, 0.0, 0.0]]
+    mu, beta = f(_query(pts, 0.015))  # stage 2 = peak stage: everybody the same
+    assert beta.tolist() == [0.3, 0.3, 0.3]
+    assert np.allclose(mu, beta + 1.2)
+    mu, beta = f(_query(pts, 0.03))  # stage 3: nearest element decides
+    assert beta.tolist() == [0.3, 0.25, 0.3]
+    assert np.allclose(mu, beta + 1.2)
+    _, beta = f(_query(pts, 0.5))  # beyond the last stage: held (critical state in the band)
+    assert beta.tolist() == [0.3, 0.0, 0.3]
+
+
+def test_local_drive_uses_each_points_gamma():
+    f = _field(drive="local")
+    _, beta = f(_query([[0, 0, 0.015], [0, 0, 0.015]], 0.0, gamma=[0.015, 0.06]))
+    assert beta.tolist() == [0.3, 0.0]
+
+
+def test_undefined_values_hold_the_previous_stage(caplog):
+    f = _field(beta_band=np.array([0.0, 0.0, 0.3, np.nan, 0.0]))
+    assert f.beta_band.tolist() == [0.0, 0.0, 0.3, 0.3, 0.0]
+    assert "undefined at stage 3" in caplog.text
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    ({"centres": np.zeros((2, 2))}, r"shape \(E, 3\)"),
+    ({"in_band": np.array([True])}, "in_band"),
+    ({"gamma": np.array([0.0, 0.02, 0.01, 0.04, 0.08])}, "non-decreasing"),
+    ({"beta_band": np.zeros(3)}, "beta_band"),
+    ({"peak_stage": 7}, "peak_stage"),
+    ({"drive": "both"}, "drive"),
+])
+def test_bad_fields(kw, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        _field(**kw)
+
+
+# ----------------------------------------------------------------- from an analysis on disk
+
+
+@pytest.fixture(scope="module")
+def analysis_dir(tmp_path_factory):
+    from granular_ms.dic import output
+    from granular_ms.dic.analysis import analyse_dataset
+    from granular_ms.dic.dataset import open_dataset
+    from granular_ms.dic.synthesize import Spec, synthesize
+
+    root = tmp_path_factory.mktemp("dicprov")
+    truth = synthesize(root / "data", Spec(seed=4))
+    a = analyse_dataset(open_dataset(root / "data"))
+    output.write_all(root / "out", a)
+    return root / "out", a, truth
+
+
+def test_from_directory_equals_from_analysis(analysis_dir):
+    out, a, truth = analysis_dir
+    f_disk = providers.create("dic", analysis=str(out))
+    f_mem = DicField.from_analysis(a)
+    assert "dic" in providers.available()
+    for name in ("centres", "gamma", "beta_all", "beta_band", "beta_outside"):
+        assert np.allclose(getattr(f_disk, name), getattr(f_mem, name), rtol=1e-12, atol=0)
+    assert np.array_equal(f_disk.in_band, f_mem.in_band)
+    assert f_disk.peak_stage == truth["peak_stage"] and f_disk.mu_cv == pytest.approx(truth["mu_cv"], rel=1e-3)
+    # the specimen frame: axis at x = y = 0, bottom platen at z = 0
+    c = f_disk.centres
+    assert np.hypot(c[:, 0], c[:, 1]).max() < 0.0055 and 0 < c[:, 2].min() and c[:, 2].max() < 0.022
+    f_dic = providers.from_config({"name": "dic", "analysis": str(out), "frame": "dic"})
+    assert np.allclose(f_dic.centres, a.centres)
+
+
+def test_a_cylinder_point_cloud_splits_along_the_manufactured_band(analysis_dir):
+    out, a, truth = analysis_dir
+    f = providers.create("dic", analysis=str(out))
+    rng = np.random.default_rng(0)
+    r, t, z = 0.004 * np.sqrt(rng.uniform(size=4000)), rng.uniform(0, 2 * np.pi, 4000), rng.uniform(0.003, 0.019, 4000)
+    pts = np.column_stack([r * np.cos(t), r * np.sin(t), z])
+    g_post = a.eps_s_global[a.peak_stage + 1]
+    _, beta = f(_query(pts, g_post))
+    k = a.peak_stage + 1
+    in_band = np.isclose(beta, a.beta_band[k])
+    assert np.all(in_band | np.isclose(beta, a.beta_outside[k]))
+    # the points given the band value lie in the manufactured band (mapped into the local
+    # frame), within the reach of the nearest-centre rule: band elements straddle the band edge
+    # by up to half a spacing, a point lies up to half an element diagonal from its nearest
+    # centre, and the estimated specimen frame is off by a fraction of a spacing
+    b = truth["band"]
+    s = truth["specimen"]
+    point = np.array(b["point"]) - np.array([s["centre_x"], s["centre_y"], s["z_bottom"]])
+    xi = (pts - point) @ np.array(b["normal"])
+    h = float(a.grid.spacing.max())
+    assert np.all(np.abs(xi[in_band]) <= 0.5 * b["thickness"] + 1.5 * h)
+    deep = np.abs(xi) <= 0.5 * b["thickness"] - 0.5 * h
+    assert in_band[deep].mean() > 0.9
+
+
+def test_missing_analysis_files(tmp_path):
+    with pytest.raises(ValueError, match="calibration.json not found"):
+        providers.create("dic", analysis=str(tmp_path))
+    (tmp_path / "calibration.json").write_text(json.dumps({"mu_cv": 1.2}))
+    with pytest.raises(ValueError, match="lacks 'peak_stage'"):
+        providers.create("dic", analysis=str(tmp_path))
+    with pytest.raises(ValueError, match="frame"):
+        DicField.from_analysis(None, frame="image")
