@@ -127,3 +127,38 @@ def test_manufactured_data_are_reproducible(tmp_path):
     t2 = synthesize(tmp_path / "b", Spec(seed=5, band_stages=2))
     assert t1["stages"] == t2["stages"]
     assert (tmp_path / "a" / "stage_03.tsv").read_bytes() == (tmp_path / "b" / "stage_03.tsv").read_bytes()
+
+
+def test_synthesize_refuses_a_directory_with_stage_files(tmp_path):
+    from granular_ms.dic.errors import DicError
+
+    synthesize(tmp_path / "d", Spec(band_stages=3))
+    (tmp_path / "d" / "stage_99.tsv").write_text("stale")
+    with pytest.raises(DicError, match="already holds stage files"):
+        synthesize(tmp_path / "d", Spec(band_stages=2))
+    synthesize(tmp_path / "d", Spec(band_stages=2), overwrite=True)
+    assert len(list((tmp_path / "d").glob("stage_*"))) == 2 + 3 + 2
+
+
+def test_the_same_data_as_plain_csv_give_the_same_analysis(manufactured, analysed, tmp_path):
+    """spam voxels in Z Y X order and a CSV in metres in x y z order are the same experiment."""
+    from granular_ms.dic.readers import read_field
+
+    root, _ = manufactured
+    csv_dir = tmp_path / "csv"
+    csv_dir.mkdir()
+    for path in sorted(root.glob("stage_*.tsv")):
+        f = read_field(path, voxel_size=json.loads((root / "dic.json").read_text())["voxel_size"])
+        disp = np.where(f.good[:, None], f.displacements, 0.0)
+        rows = ["x,y,z,ux,uy,uz,valid"] + [
+            ",".join(repr(float(v)) for v in (*p, *u)) + f",{int(g)}"
+            for p, u, g in zip(f.positions, disp, f.good)]
+        (csv_dir / (path.stem + ".csv")).write_text("\n".join(rows) + "\n")
+    (csv_dir / "load_curve.csv").write_bytes((root / "load_curve.csv").read_bytes())
+    (csv_dir / "dic.json").write_text(json.dumps({"displacements": "incremental", "confining": 100e3}))
+    a = analyse_dataset(open_dataset(csv_dir))
+    ref = analysed[None]
+    assert a.formats == ["csv"] * ref.num_stages and ref.formats[0] == "spam-ldic"
+    assert np.array_equal(a.elements, ref.elements) and np.array_equal(a.in_band, ref.in_band)
+    assert np.allclose(a.eps_s, ref.eps_s, rtol=1e-9, atol=1e-15)
+    assert np.allclose(a.beta_band, ref.beta_band, rtol=1e-9, atol=1e-12)

@@ -85,6 +85,7 @@ def register(sub) -> None:
                    help=f"boundary garbage amplitude, voxels (default {d.spurious})")
     s.add_argument("--total", action="store_true", help="write total instead of incremental fields")
     s.add_argument("--seed", type=int, default=d.seed)
+    s.add_argument("--force", action="store_true", help="replace the stage files of an existing data set in OUT")
     s.set_defaults(func=run_synthesize)
 
     a = dsub.add_parser("analyse", aliases=["analyze"], help="element strains, band, beta curves, calibration",
@@ -152,7 +153,7 @@ def run_synthesize(args) -> int:
                     band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
                     noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
                     displacements="total" if args.total else "incremental", seed=args.seed, **extra)
-        truth = synthesize(args.out, spec)
+        truth = synthesize(args.out, spec, overwrite=args.force)
     except DicError as exc:
         log.error("%s", exc)
         return 1

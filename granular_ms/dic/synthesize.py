@@ -240,9 +240,19 @@ def write_spam_tsv(path: Path, node_zyx_vox: np.ndarray, disp_zyx_vox: np.ndarra
                                                     comments=""), text=True)
 
 
-def synthesize(out_dir: str | Path, spec: Spec = Spec()) -> dict:
-    """Write a manufactured data set into ``out_dir``; returns the truth (also in truth.json)."""
+def synthesize(out_dir: str | Path, spec: Spec = Spec(), *, overwrite: bool = False) -> dict:
+    """Write a manufactured data set into ``out_dir``; returns the truth (also in truth.json).
+
+    A directory that already holds stage files is refused unless ``overwrite`` (then its old
+    stage files are removed first, so that no stale stage joins the new data set).
+    """
     out = Path(out_dir)
+    old = sorted(out.glob(f"{STAGE_PREFIX}*")) if out.is_dir() else []
+    if old and not overwrite:
+        raise DicError(f"synthesize: {out} already holds stage files ({old[0].name}, ...); "
+                       "choose an empty directory or overwrite")
+    for path in old:
+        path.unlink()
     rng = np.random.default_rng(spec.seed)
     stages, geometry = plan(spec)
     vs, s = spec.voxel_size, int(spec.spacing)
