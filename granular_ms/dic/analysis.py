@@ -229,6 +229,7 @@ def analyse_dataset(dataset: Dataset, **options) -> DicAnalysis:
     t0 = time.perf_counter()
     fields = read_fields(dataset)
     curve = read_load_curve(dataset.load_curve)
+    t_read = time.perf_counter() - t0
     options.setdefault("kind", dataset.kind)
     if options.get("confining") is None and dataset.confining is not None:
         options["confining"] = dataset.confining
@@ -239,8 +240,7 @@ def analyse_dataset(dataset: Dataset, **options) -> DicAnalysis:
             raise DicError(f"{dataset.root}: dic.json 'specimen' needs centre_x, centre_y, "
                            f"radius, z_bottom, z_top in m ({exc})") from None
     result = analyse(fields, curve, Options(**options))
-    result.timings = {"read": time.perf_counter() - t0 - sum(result.timings.values()),
-                      **result.timings}
+    result.timings = {"read": t_read, **result.timings}
     return result
 
 
@@ -257,6 +257,8 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     """Analyse the displacement fields of stages 1..N (``fields[k-1]`` = stage k)."""
     if options.kind not in ("incremental", "total"):
         raise DicError(f"analysis: kind must be 'incremental' or 'total', found {options.kind!r}")
+    if options.average not in AVERAGES:
+        raise DicError(f"analysis: average must be one of {AVERAGES}, found {options.average!r}")
     if not fields:
         raise DicError("analysis: no displacement fields")
     timings = {}
@@ -301,6 +303,7 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     eps_v_total = np.cumsum(eps_v, axis=0)
     timings["strain"] = time.perf_counter() - t
 
+    t = time.perf_counter()
     in_band = band_mod.identify_band(centres, gamma[-1], specimen, options.threshold,
                                      options.central)
     regions = {"global": np.ones(ne, dtype=bool), "band": in_band, "outside": ~in_band}
@@ -316,8 +319,7 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
                                                meta={"elements": int(mask.sum())})
                  for name, mask in regions.items()}
 
-    if options.average not in AVERAGES:
-        raise DicError(f"analysis: average must be one of {AVERAGES}, found {options.average!r}")
+    timings["band"] = time.perf_counter() - t
     if options.average == "median":
         raw = {}
         for name, mask in regions.items():
