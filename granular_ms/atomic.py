@@ -9,6 +9,12 @@ from pathlib import Path
 from typing import IO
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[IO], None], *, text: bool = False) -> Path:
     """Call ``write(fh)`` on a temporary file next to ``path``, then rename it to ``path``.
 
@@ -23,6 +29,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO], None], *, text: 
         kwargs = {"encoding": "utf-8", "newline": ""} if text else {}
         with os.fdopen(fd, mode, **kwargs) as fh:
             write(fh)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

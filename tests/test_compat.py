@@ -5,7 +5,7 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-dolfinx = pytest.importorskip("dolfinx")
+import dolfinx  # noqa: E402
 import dolfinx.fem.petsc  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
@@ -119,7 +119,7 @@ def test_form_options_and_lifting_solve_linear_field_exactly():
 
 
 def test_gmsh_model_to_mesh_and_meshtags_roundtrip(shared_tmp):
-    gmsh = pytest.importorskip("gmsh")
+    import gmsh
     comm = MPI.COMM_WORLD
     gmsh.initialize()
     gmsh.option.setNumber("General.Terminal", 0)

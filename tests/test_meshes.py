@@ -12,8 +12,8 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-dolfinx = pytest.importorskip("dolfinx")
-pytest.importorskip("gmsh")
+import dolfinx  # noqa: E402
+import gmsh  # noqa: E402,F401
 
 from granular_ms.continuum import compat, meshes  # noqa: E402
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP  # noqa: E402

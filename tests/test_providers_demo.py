@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("dolfinx")
+import dolfinx  # noqa: E402,F401
 
 DEMO = Path(__file__).parents[1] / "demos" / "custom_provider.py"
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-pytest.importorskip("dolfinx")
+import dolfinx  # noqa: E402,F401
 
 from granular_ms import config  # noqa: E402
 from granular_ms.continuum import meshes  # noqa: E402

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 import dolfinx
 from granular_ms import tensors
+from granular_ms.atomic import atomic_write
 from granular_ms.continuum import compat
 
 
@@ -24,23 +24,20 @@ def write_curves(path: str | Path, records, comm) -> None:
 
     if comm.rank != 0:
         return
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + ".part")
-    with open(tmp, "w", newline="") as f:
+
+    def rows(f):
         w = csv.writer(f)
         w.writerow(CURVE_COLUMNS)
         for r in records:
             w.writerow([r.step] + [repr(float(getattr(r, c))) for c in CURVE_COLUMNS[1:]])
-    os.replace(tmp, path)  # never leave a half-written file under the final name
+
+    atomic_write(path, rows, text=True)
 
 
 def write_json(path: str | Path, data: dict, comm) -> None:
     if comm.rank != 0:
         return
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + ".part")
-    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, lambda f: f.write(json.dumps(data, indent=2, default=_jsonable) + "\n"), text=True)
 
 
 def _jsonable(x):
