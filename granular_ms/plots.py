@@ -70,6 +70,47 @@ def plot_pivs(histories: Mapping[str, object], path: str | os.PathLike, *,
     return out
 
 
+def plot_response(curves, path: str | os.PathLike, *, title: str | None = None,
+                  markers: bool = False) -> Path:
+    """q and ε_v versus ε_s of several runs side by side (as Figs. 8 and 12 of the paper).
+
+    Args:
+        curves: sequence of ``(label, eps_s, q, eps_v)``; ``eps_v`` may be None (no volume
+            data, as for an experiment's load curve). The first curve is the reference, drawn
+            thick and black.
+        path: output image (``.png``); written atomically.
+        markers: mark the points of the reference curve (recorded stages).
+
+    ε_s is the deviatoric invariant of the average strain (%), q in kPa, ε_v in % with dilation
+    positive (the project's sign convention).
+    """
+    from granular_ms.atomic import atomic_write
+
+    fig = _figure(10.0, 4.2)
+    ax_q, ax_v = fig.subplots(1, 2, sharex=True)
+    colours = _colours(max(len(curves) - 1, 1))
+    for i, (label, es, q, ev) in enumerate(curves):
+        es = 100 * np.asarray(es, float)
+        style = dict(color="k", lw=2.2, zorder=10) if i == 0 else dict(color=colours[i - 1], lw=1.4)
+        if i == 0 and markers:
+            style.update(marker="o", ms=4)
+        ax_q.plot(es, np.asarray(q, float) / 1e3, label=label, **style)
+        if ev is not None:
+            ax_v.plot(es, 100 * np.asarray(ev, float), **style)
+    ax_q.set_ylabel("deviator stress q (kPa)")
+    ax_v.set_ylabel(r"volumetric strain $\varepsilon_v$ (%, > 0 dilation)")
+    ax_v.axhline(0.0, color="0.6", lw=0.6)
+    for ax in (ax_q, ax_v):
+        ax.set_xlabel(r"deviatoric strain $\varepsilon_s$ (%)")
+        ax.grid(True, lw=0.3, alpha=0.5)
+    ax_q.legend(fontsize="small", loc="lower right")
+    if title:
+        fig.suptitle(title)
+    out = atomic_write(Path(path), lambda fh: fig.savefig(fh, format="png", dpi=110))
+    log.debug("wrote %s", out)
+    return out
+
+
 def _mu_from_stress(histories: Mapping[str, object]) -> bool:
     return all(h.meta.get("mu_source", "stress") == "stress" for h in histories.values())
 
@@ -83,4 +124,4 @@ def _colours(n: int) -> list:
     return [cmap(v) for v in np.linspace(0.0, 0.95, n)]
 
 
-__all__ = ["plot_pivs"]
+__all__ = ["plot_pivs", "plot_response"]

@@ -63,12 +63,18 @@ class Material:
 
 @dataclass(frozen=True)
 class Loading:
-    """Triaxial loading. Magnitudes are positive: ``confining`` σ_c in Pa, ``axial_strain`` ε_a."""
+    """Triaxial loading. Magnitudes are positive: ``confining`` σ_c in Pa, ``axial_strain`` ε_a.
+
+    The ``steps`` load steps are equal unless ``schedule`` gives the axial strain (magnitude) at
+    the end of each step: ``steps`` increasing values ending at ``axial_strain`` (e.g. to land on
+    the recorded stages of an experiment).
+    """
 
     confining: float
     axial_strain: float
     steps: int
     platens: str = "frictionless"
+    schedule: tuple | None = None
 
     def __post_init__(self):
         if not self.confining >= 0:
@@ -79,6 +85,19 @@ class Loading:
             raise ValueError(f"[loading] steps must be a positive integer, found {self.steps!r}")
         if self.platens not in PLATENS:
             raise ValueError(f"[loading] platens must be one of {PLATENS}, found {self.platens!r}")
+        if self.schedule is not None:
+            sched = tuple(float(v) for v in self.schedule)
+            object.__setattr__(self, "schedule", sched)
+            if len(sched) != self.steps or not all(b > a for a, b in zip((0.0,) + sched, sched)) \
+                    or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
+                raise ValueError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
+                                 f"ending at axial_strain = {self.axial_strain!r}, found {list(sched)}")
+
+    def axial_strains(self) -> np.ndarray:
+        """Axial strain magnitude at the start and the end of every step ``(steps + 1,)``."""
+        if self.schedule is not None:
+            return np.concatenate([[0.0], self.schedule])
+        return self.axial_strain * np.arange(self.steps + 1) / self.steps
 
 
 @dataclass(frozen=True)
@@ -347,7 +366,10 @@ class TriaxialSolver:
     def run(self, writer=None) -> list[StepRecord]:
         """Run all steps; ``writer`` (optional) gets ``write(solver, step)`` after each one."""
         n_steps = self.loading.steps
-        uz_final = -self.loading.axial_strain * self.height
+        if self.loading.schedule is None:  # (−ε_a H) k / N, as always
+            uz = -self.loading.axial_strain * self.height * np.arange(n_steps + 1) / n_steps
+        else:
+            uz = -self.loading.axial_strains() * self.height
         self.records = [self.record(0)]
         if writer is not None:
             self.update_pivs(1)
@@ -356,7 +378,7 @@ class TriaxialSolver:
         for k in range(1, n_steps + 1):
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
-            self._advance(uz_final * (k - 1) / n_steps, uz_final * k / n_steps, self.mu, self.beta, 0, rec)
+            self._advance(uz[k - 1], uz[k], self.mu, self.beta, 0, rec)
             full = self.record(k)
             full.newton_iterations, full.cuts, full.residuals = rec.newton_iterations, rec.cuts, rec.residuals
             self.records.append(full)
