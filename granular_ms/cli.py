@@ -10,7 +10,7 @@ import sys
 from granular_ms import __version__
 
 #: Sub-command modules under ``granular_ms.commands``, in the order ``--help`` lists them.
-COMMANDS = ("info", "triaxial", "pivs", "dem", "dic")
+COMMANDS = ("info", "triaxial", "pivs", "dem", "dic", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:

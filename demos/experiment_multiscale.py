@@ -1,0 +1,49 @@
+"""The paper's second multiscale computation (Andrade et al. 2011, §5, Figs. 10 to 13).
+
+A triaxial experiment imaged by X-ray CT and 3D-DIC — by default a manufactured Hostun-like
+data set: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages, elastic to about 0.045 axial strain,
+peak near 0.1 and a dilatant shear band after it — is analysed: element strains per stage, the
+band (accumulated ε_s above 0.15) and its dilatancy β versus the global ε_s, G from the load
+curve with ν = 0.3, μ_cv at the onset of plasticity and μ = β + μ_cv. These drive a
+Drucker–Prager model of the gmsh cylinder, whose predicted q(ε_s) and ε_s map are compared
+with the experiment's.
+
+    mpirun -n 2 python demos/experiment_multiscale.py            # into results/experiment_multiscale
+    python demos/experiment_multiscale.py --data DIR --out OUT   # a data set of your own
+    python demos/experiment_multiscale.py --reduced --out DIR    # the coarse case a test pins
+
+``granular-ms demo experiment-multiscale`` is the same job.
+"""
+
+import argparse
+
+from granular_ms.commands.demo import add_experiment_arguments, experiment_config, report_experiment
+from granular_ms.workflows import experiment_multiscale
+
+#: The reduced case of the test: a coarse mesh, one load step per DIC stage.
+REDUCED = {"mesh_size": 0.004, "steps_per_stage": 1}
+#: What the reduced case gives (checked by tests/test_demo_experiment_multiscale.py).
+PINNED = {"relative_l2_q": 0.0953194, "peak_q_multiscale": 453550.5}
+
+
+def main(argv=None) -> dict:
+    from mpi4py import MPI
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_experiment_arguments(parser, out_default="results/experiment_multiscale")
+    parser.add_argument("--reduced", action="store_true", help=f"the coarse test case {REDUCED}")
+    args = parser.parse_args(argv)
+    if args.reduced:
+        vars(args).update(REDUCED)
+    summary = experiment_multiscale.run(args.out, experiment_config(args))
+    if MPI.COMM_WORLD.rank == 0:
+        report_experiment(summary, args.out)
+    return summary
+
+
+if __name__ == "__main__":
+    import logging
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
+    main()

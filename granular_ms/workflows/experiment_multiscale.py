@@ -1,0 +1,313 @@
+"""The paper's second multiscale computation: a triaxial experiment predicted from its 3D-DIC.
+
+:func:`run` goes, as §5 of Andrade et al. (2011):
+
+1. **Data** — a DIC data set (:mod:`granular_ms.dic.dataset` layout). By default a manufactured
+   Hostun-like one (:func:`hostun_spec`: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages,
+   elastic to about 0.045 axial strain, peak near 0.1, a planar dilatant band after the peak;
+   :mod:`granular_ms.dic.synthesize`) written into ``OUT/data`` on rank 0; it is kept when
+   ``OUT/data/truth.json`` says it was made with the same settings.
+2. **Analysis and calibration** (:func:`granular_ms.dic.analysis.analyse_dataset`, rank 0,
+   broadcast): element strains, accumulated ε_s per stage (Fig. 10), the band (accumulated
+   ε_s above ``threshold``), its β curve versus the global ε_s (Fig. 11), G from the load curve
+   with ν = ``poisson``, μ_cv = −q/p at the onset of plasticity; μ = β + μ_cv. Written to
+   ``OUT/analysis`` as ``granular-ms dic analyse`` writes it.
+3. **Continuum** — the gmsh cylinder (:func:`granular_ms.continuum.meshes.cylinder`) of the
+   specimen's size, tetrahedra with quadratic displacements by default (trilinear bricks of
+   the O-grid, not aligned with an inclined band, lock and smear it), under the confining pressure, ``steps_per_stage`` load steps between the
+   axial strains of consecutive DIC stages (the load curve's), PIVs from the ``dic`` provider
+   (:class:`granular_ms.providers.dic.DicField`, global γ: homogeneous up to the peak stage,
+   band / outside by location after it), on all ranks.
+4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
+   DIC's average strain) and of the model (volume averages), relative L2 difference on the
+   common ε_s range (also q versus axial strain against the full load curve), peak q of both;
+   the band: the model's accumulated ε_s at the DIC element centres (nearest quadrature point)
+   against the experiment's at stage ``map_stage``, the overlap (intersection over union) of the
+   regions where it exceeds ``threshold``.
+
+Files in ``OUT`` (rank 0 writes; SI units, tension positive): ``data/``, ``analysis/``,
+``model/curves.csv`` and ``model/summary.json``, ``experiment.csv`` (stage curves),
+``comparison.csv``, ``band_stage_K.csv`` (per DIC element: accumulated ε_s measured and
+modelled), ``fig10_eps_s_stages.png``, ``fig11_beta.png``, ``fig12_response.png``,
+``fig13_eps_s_stage_K.png`` and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from granular_ms.workflows.compare import relative_l2
+from granular_ms.workflows.parallel import on_root
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Settings of the experiment multiscale demo (SI units).
+
+    ``data`` is a DIC data set directory, or None for the manufactured one (``spacing`` voxels
+    between DIC nodes, ``seed``); the rest set the analysis, the mesh and the comparison (see
+    the module docstring).
+    """
+
+    data: str | None = None
+    spacing: int = 50
+    seed: int = 0
+    threshold: float = 0.15
+    poisson: float = 0.3
+    mesh_size: float = 0.002
+    cell: str = "tetrahedron"
+    steps_per_stage: int = 4
+    map_stage: int = 7
+    linear_solver: str = "mumps"
+
+    def __post_init__(self):
+        if int(self.steps_per_stage) < 1:
+            raise ValueError(f"experiment multiscale: steps_per_stage must be >= 1, found {self.steps_per_stage}")
+        if not self.threshold > 0:
+            raise ValueError(f"experiment multiscale: threshold must be > 0, found {self.threshold}")
+        if int(self.map_stage) < 1:
+            raise ValueError(f"experiment multiscale: map_stage must be >= 1, found {self.map_stage}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def hostun_spec(spacing: int = 50, seed: int = 0):
+    """A manufactured Hostun-like test (:class:`granular_ms.dic.synthesize.Spec`).
+
+    11 mm × 22 mm at 100 kPa; G = 2.6 MPa (E = 6.76 MPa, ν = 0.3) and μ_cv = 1.5, so the
+    response is elastic up to q = 300 kPa at an axial strain of 0.044 (2 stages); 2 homogeneous
+    plastic stages of 0.025 axial strain bring the peak (μ = 1.5 + β ≈ 1.83, q ≈ 470 kPa) near
+    0.1; then 4 stages of a 3 mm band dipping 60°, the last at critical state (β = 0). β(γ)
+    rises from 0 at the onset to 0.33 at γ = 0.08 and falls to 0 at γ = 0.3.
+    """
+    from granular_ms.dic.synthesize import Spec
+
+    return Spec(diameter=0.011, height=0.022, confining=100e3, young=6.76e6, poisson=0.3,
+                mu_cv=1.5, elastic_stages=2, hardening_stages=2, hardening_increment=-0.025,
+                band_stages=4, band_increment=0.05, band_dip=60.0, band_thickness=0.003,
+                beta_gamma=(0.0, 0.04, 0.08, 0.3), beta_values=(0.0, 0.1, 0.33, 0.0),
+                spacing=int(spacing), seed=int(seed))
+
+
+def ensure_data(directory: Path, spec) -> bool:
+    """Write the manufactured data set of ``spec`` into ``directory`` unless it is there.
+
+    Returns True when an existing one was kept."""
+    from granular_ms.dic.synthesize import TRUTH, synthesize
+
+    truth = directory / TRUTH
+    wanted = json.loads(json.dumps({k: (list(v) if isinstance(v, tuple) else v)
+                                    for k, v in dataclasses.asdict(spec).items()}))
+    if truth.exists() and json.loads(truth.read_text()).get("spec") == wanted:
+        log.info("DIC data: keeping the manufactured data set in %s", directory)
+        return True
+    synthesize(directory, spec, overwrite=True)
+    return False
+
+
+def analyse(data: Path, cfg: ExperimentConfig):
+    from granular_ms.dic.analysis import analyse_dataset
+    from granular_ms.dic.dataset import open_dataset
+
+    return analyse_dataset(open_dataset(data), threshold=cfg.threshold, poisson=cfg.poisson)
+
+
+def stage_axial_strains(a) -> np.ndarray:
+    """Axial strain magnitude of DIC stages 0..N (from the load curve) ``(N + 1,)``."""
+    rows = [a.curve.row_of(int(k)) for k in a.stages]
+    return np.abs(a.curve.axial_strain[rows] - a.curve.axial_strain[rows[0]])
+
+
+def schedule(stage_strains: np.ndarray, steps_per_stage: int) -> np.ndarray:
+    """End-of-step axial strains: ``steps_per_stage`` equal steps between consecutive stages."""
+    n = int(steps_per_stage)
+    parts = [stage_strains[k - 1] + (stage_strains[k] - stage_strains[k - 1]) * np.arange(1, n + 1) / n
+             for k in range(1, len(stage_strains))]
+    out = np.concatenate(parts)
+    out[n - 1::n] = stage_strains[1:]
+    return out
+
+
+class StageRecorder:
+    """Solver writer: the global γ after every step, and the point γ at one step (rank-local)."""
+
+    def __init__(self, map_step: int):
+        self.map_step = int(map_step)
+        self.global_gamma: list[float] = []
+        self.points = self.gamma = self.volumes = None
+
+    def write(self, solver, step: int) -> None:
+        self.global_gamma.append(float(solver.global_gamma))
+        if step == self.map_step:
+            self.points = solver.points.points.copy()
+            self.gamma = solver.gamma.copy()
+
+
+def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
+    """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder)."""
+    from granular_ms.continuum import meshes, output
+    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver, summarise
+    from granular_ms.providers.dic import DicField
+
+    t0 = time.perf_counter()
+    field = DicField.from_analysis(a)
+    strains = stage_axial_strains(a)
+    sched = schedule(strains, cfg.steps_per_stage)
+    confining = a.options.confining
+    if confining is None:
+        raise ValueError("experiment multiscale: the data set gives no confining pressure (dic.json 'confining')")
+    c = a.calibration
+    loading = Loading(float(confining), float(sched[-1]), len(sched), schedule=tuple(sched))
+    tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, cfg.mesh_size, cfg.cell)
+    solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
+                            SolverOptions(linear=cfg.linear_solver))
+    map_stage = min(int(cfg.map_stage), a.num_stages)
+    recorder = StageRecorder(map_stage * int(cfg.steps_per_stage))
+    try:
+        solver.run(recorder)
+        summary = summarise(solver, time.perf_counter() - t0)
+    finally:
+        solver.close()
+    if out_dir is not None:
+        output.write_curves(out_dir / "curves.csv", solver.records, comm)
+        output.write_json(out_dir / "summary.json", summary, comm)
+    return solver.records, summary, recorder
+
+
+def experiment_curves(a) -> dict[str, np.ndarray]:
+    """The experiment at its stages: ``stage, eps_a, eps_s, eps_v, gamma, q, beta_band, beta_outside``."""
+    rows = [a.curve.row_of(int(k)) for k in a.stages]
+    g = a.histories["global"]
+    return {"stage": a.stages.astype(float), "eps_a": a.curve.axial_strain[rows],
+            "eps_s": g.eps_s, "eps_v": g.eps_v, "gamma": g.gamma, "q": a.curve.q[rows],
+            "beta_band": a.beta_band, "beta_outside": a.beta_outside, "beta_all": a.beta_all}
+
+
+def band_agreement(a, points: np.ndarray, gamma: np.ndarray, stage: int, threshold: float) -> dict:
+    """Model γ at the DIC element centres (nearest quadrature point) against the measured one."""
+    from scipy.spatial import cKDTree
+
+    centres = a.specimen.to_local(a.centres)
+    _, idx = cKDTree(points).query(centres)
+    model = gamma[idx]
+    measured = a.gamma[stage - 1]
+    m, e = model > threshold, measured > threshold
+    union = int((m | e).sum())
+    inter = int((m & e).sum())
+    # None (JSON null) where a ratio is undefined: no element above the threshold
+    return {"stage": int(stage), "threshold": float(threshold), "overlap": inter / union if union else None,
+            "found": inter / int(e.sum()) if e.any() else None,
+            "precision": inter / int(m.sum()) if m.any() else None,
+            "elements_measured": int(e.sum()), "elements_model": int(m.sum()),
+            "model_gamma": model, "measured_gamma": measured}
+
+
+def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) -> dict:
+    """The whole demo into ``out`` (see the module docstring); returns ``summary.json``'s content.
+
+    Collective: call on every rank of ``comm`` (default ``MPI.COMM_WORLD``).
+    """
+    from mpi4py import MPI
+
+    from granular_ms import plots
+    from granular_ms.continuum import output as fe_output
+    from granular_ms.dic import output as dic_output
+    from granular_ms.workflows import experiment_figures as figs
+    from granular_ms.workflows.tables import write_table
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    out = Path(out)
+    t0 = time.perf_counter()
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    data = Path(cfg.data) if cfg.data is not None else out / "data"
+    kept = False
+    if cfg.data is None:
+        kept = on_root(comm, lambda: ensure_data(data, hostun_spec(cfg.spacing, cfg.seed)), "the manufactured data set")
+
+    def _analyse():
+        a = analyse(data, cfg)
+        dic_output.write_all(out / "analysis", a)
+        return a
+
+    a = on_root(comm, _analyse, "the DIC analysis")
+    t_dic = time.perf_counter() - t0
+    (out / "model").mkdir(parents=True, exist_ok=True) if comm.rank == 0 else None
+    comm.Barrier()
+    records, model_summary, rec = solve_model(a, cfg, comm, out / "model")
+    t_fe = time.perf_counter() - t0 - t_dic
+
+    pts = comm.gather(rec.points, root=0)
+    gam = comm.gather(rec.gamma, root=0)
+    summary = None
+    if comm.rank == 0:
+        points, gamma = np.concatenate(pts), np.concatenate(gam)
+        exp = experiment_curves(a)
+        es = np.array([r.eps_s for r in records])
+        q = np.array([r.q for r in records])
+        ev = np.array([r.eps_v for r in records])
+        ea = np.array([r.eps_a for r in records])
+        d_q = relative_l2(exp["eps_s"], exp["q"], es, q)
+        d_qa = relative_l2(-a.curve.axial_strain, a.curve.q, -ea, q)
+        d_v = relative_l2(exp["eps_s"], exp["eps_v"], es, ev)
+        stage = min(int(cfg.map_stage), a.num_stages)
+        band = band_agreement(a, points, gamma, stage, cfg.threshold)
+        write_table(out / "experiment.csv", exp)
+        grid = np.linspace(d_q.x_lo, d_q.x_hi, 201)
+        write_table(out / "comparison.csv", {
+            "eps_s": grid, "q_experiment": np.interp(grid, exp["eps_s"], exp["q"]),
+            "q_model": np.interp(grid, es, q), "eps_v_experiment": np.interp(grid, exp["eps_s"], exp["eps_v"]),
+            "eps_v_model": np.interp(grid, es, ev)})
+        write_table(out / f"band_stage_{stage}.csv", {
+            **{k: v for k, v in zip("xyz", a.centres.T)}, "element": a.elements.astype(float),
+            "gamma_measured": band["measured_gamma"], "gamma_model": band["model_gamma"],
+            "in_band": a.in_band.astype(float)})
+        names = {"fig10": "fig10_eps_s_stages.png", "fig11": "fig11_beta.png",
+                 "fig12": "fig12_response.png", "fig13": f"fig13_eps_s_stage_{stage}.png"}
+        figs.plot_stages(a, out / names["fig10"])
+        figs.plot_beta(a, out / names["fig11"])
+        plots.plot_response(
+            [("experiment (DIC stages, load curve)", exp["eps_s"], exp["q"], exp["eps_v"]),
+             (f"multiscale model (L2 q {100 * d_q.relative_l2:.1f} %)", es, q, ev)],
+            out / names["fig12"], markers=True,
+            title=f"Triaxial experiment at {a.options.confining / 1e3:g} kPa and its multiscale prediction")
+        figs.plot_band_maps(a, band, out / names["fig13"])
+        c = a.calibration
+        summary = {
+            "demo": "experiment-multiscale",
+            "config": cfg.to_dict(),
+            "ranks": comm.size,
+            "data": str(data), "data_kept": kept,
+            "stages": a.num_stages,
+            "calibration": {"shear_modulus": c.shear_modulus, "poisson": c.poisson,
+                            "bulk_modulus": c.bulk_modulus, "mu_cv": c.mu_cv,
+                            "peak_stage": c.peak_stage, "last_elastic_stage": c.last_elastic_stage,
+                            "elements": int(len(a.elements)), "band_elements": int(a.in_band.sum()),
+                            "dropped_nodes": a.cropping.report["dropped_nodes"]},
+            "comparison": {"relative_l2_q": d_q.relative_l2, "eps_s_range": [d_q.x_lo, d_q.x_hi],
+                           "relative_l2_q_axial": d_qa.relative_l2,
+                           "relative_l2_eps_v": d_v.relative_l2,
+                           "peak_q_experiment": float(np.max(a.curve.q)), "peak_q_multiscale": float(q.max()),
+                           "final_q_experiment": float(exp["q"][-1]), "final_q_multiscale": float(q[-1])},
+            "band": {k: v for k, v in band.items() if not k.endswith("_gamma")},
+            "model": {k: model_summary[k] for k in ("steps", "dofs", "newton_iterations", "step_cuts",
+                                                    "quadrature_points", "cell", "wall_time_s")},
+            "figures": names,
+            "wall_time_s": {"data_and_analysis": t_dic, "continuum": t_fe, "total": time.perf_counter() - t0},
+        }
+        fe_output.write_json(out / "summary.json", summary, comm)
+    return comm.bcast(summary, root=0)
+
+
+__all__ = ["ExperimentConfig", "StageRecorder", "analyse", "band_agreement", "ensure_data",
+           "experiment_curves", "hostun_spec", "run", "schedule", "solve_model", "stage_axial_strains"]

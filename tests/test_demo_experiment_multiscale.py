@@ -1,0 +1,82 @@
+"""demos/experiment_multiscale.py end to end on a coarse case (manufactured DIC data set,
+4 mm tetrahedra, one load step per DIC stage), serially and under ``mpirun -n 2``."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+import dolfinx  # noqa: E402,F401
+
+from granular_ms.workflows import experiment_multiscale as em  # noqa: E402
+
+DEMO = Path(__file__).parents[1] / "demos" / "experiment_multiscale.py"
+COMM = MPI.COMM_WORLD
+
+
+def load_demo():
+    spec = importlib.util.spec_from_file_location("experiment_multiscale_demo", DEMO)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    out = Path(COMM.bcast(str(tmp_path_factory.mktemp("exp_demo")) if COMM.rank == 0 else None))
+    demo = load_demo()
+    return demo, out, demo.main(["--reduced", "--out", str(out)])
+
+
+@pytest.mark.mpi
+def test_reduced_experiment_demo_writes_its_files(demo_run):
+    _, out, summary = demo_run
+    assert summary["ranks"] == COMM.size and summary["stages"] == 8
+    if COMM.rank == 0:
+        for name in ("summary.json", "experiment.csv", "comparison.csv", "band_stage_7.csv",
+                     "model/curves.csv", "analysis/calibration.json", "analysis/band_beta.csv",
+                     "data/truth.json", *summary["figures"].values()):
+            assert (out / name).stat().st_size > 0, name
+        assert sorted(summary["figures"]) == ["fig10", "fig11", "fig12", "fig13"]
+        for name in summary["figures"].values():
+            assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        json.loads((out / "summary.json").read_text())  # valid JSON (no NaN)
+        with open(out / "model" / "curves.csv") as f:
+            steps = list(csv.DictReader(f))
+        with open(out / "experiment.csv") as f:
+            stages = list(csv.DictReader(f))
+        # one load step per DIC stage, landing on the stages' axial strains
+        assert len(steps) == len(stages) == 9
+        for s, e in zip(steps, stages):
+            assert float(s["eps_a"]) == pytest.approx(float(e["eps_a"]), rel=1e-9, abs=1e-15)
+
+
+@pytest.mark.mpi
+def test_reduced_experiment_demo_numbers(demo_run):
+    demo, _, summary = demo_run
+    c = summary["calibration"]
+    # the manufactured answer: G = 2.6 MPa with nu = 0.3, mu_cv = 1.5, peak at stage 4
+    assert c["shear_modulus"] == pytest.approx(2.6e6, rel=1e-3)
+    assert c["mu_cv"] == pytest.approx(1.5, rel=1e-3) and c["peak_stage"] == 4
+    cmp = summary["comparison"]
+    for key in ("relative_l2_q", "relative_l2_q_axial", "peak_q_multiscale", "peak_q_experiment"):
+        assert math.isfinite(cmp[key]) and cmp[key] > 0, key
+    assert cmp["peak_q_experiment"] == pytest.approx(465.3e3, rel=1e-3)
+    assert summary["band"]["elements_measured"] > 0
+    for key, value in demo.PINNED.items():
+        assert cmp[key] == pytest.approx(value, rel=1e-6), key
+
+
+def test_schedule_lands_on_the_stages():
+    stages = np.array([0.0, 0.02, 0.05, 0.06])
+    s = em.schedule(stages, 3)
+    assert s.shape == (9,) and np.all(np.diff(s) > 0)
+    assert np.array_equal(s[2::3], stages[1:])
+    assert s[:3] == pytest.approx([0.02 / 3, 0.04 / 3, 0.02])
