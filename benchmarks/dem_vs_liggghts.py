@@ -102,9 +102,14 @@ def run_liggghts(work: Path, steps: int) -> dict:
     if exe is None:
         raise SystemExit("liggghts not found (Debian package 'liggghts')")
     env = dict(os.environ, OMP_NUM_THREADS="1")
+    # The screen goes to the captured stdout, line-buffered: an error of one processor
+    # (``ERROR on proc N``) is written to the screen only, and MPI_Abort would drop a buffer.
+    cmd = [exe, "-in", "in.bench", "-log", "log.bench"]
+    stdbuf = shutil.which("stdbuf")
+    if stdbuf is not None:
+        cmd = [stdbuf, "-oL", "-eL"] + cmd
     t0 = time.perf_counter()
-    proc = subprocess.run([exe, "-in", "in.bench", "-log", "log.bench", "-screen", "none"],
-                          cwd=work, env=env, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     log = (work / "log.bench").read_text() if (work / "log.bench").exists() else ""
     if proc.returncode != 0 or "Loop time" not in log:

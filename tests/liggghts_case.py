@@ -43,6 +43,14 @@ STEPS_SHEAR = 3000
 TIMESTEPS = list(range(STEPS_COMPRESS, STEPS_COMPRESS + STEPS_SHEAR + 1, DUMP_EVERY))
 
 
+def _num(value) -> str:
+    """A number as LIGGGHTS reads it: the shortest round-trip decimal of a plain float.
+
+    ``repr`` of a NumPy scalar is ``np.float64(0.001)`` since NumPy 2 (Debian 13), which
+    LIGGGHTS' ``atof`` reads as 0 without an error (zero radii and positions)."""
+    return repr(float(value))
+
+
 def write_data(path: Path, seed: int = 1) -> None:
     rng = np.random.default_rng(seed)
     n = N_SIDE ** 3
@@ -51,9 +59,10 @@ def write_data(path: Path, seed: int = 1) -> None:
     x = (grid + 0.5 + rng.uniform(-0.1, 0.1, grid.shape)) * spacing
     d = rng.uniform(0.8, 1.2, n) * D50
     lines = ["granular-ms test packing", "", f"{n} atoms", "1 atom types", ""]
-    lines += [f"0 {L0!r} {a}lo {a}hi" for a in "xyz"]
+    lines += [f"0 {_num(L0)} {a}lo {a}hi" for a in "xyz"]
     lines += ["", "Atoms", ""]
-    lines += [f"{k + 1} 1 {d[k]!r} 2500 {x[k, 0]!r} {x[k, 1]!r} {x[k, 2]!r}" for k in range(n)]
+    lines += [f"{k + 1} 1 {_num(d[k])} 2500 {_num(x[k, 0])} {_num(x[k, 1])} {_num(x[k, 2])}"
+              for k in range(n)]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -100,7 +109,7 @@ variable s4 equal c_sig[4]
 variable s5 equal c_sig[5]
 variable s6 equal c_sig[6]
 fix out all print {DUMP_EVERY} "${{st}} ${{s1}} ${{s2}} ${{s3}} ${{s4}} ${{s5}} ${{s6}} ${{vol}}" file stress.txt screen no
-fix deform all deform 1 x final {lo!r} {hi!r} y final {lo!r} {hi!r} z final {lo!r} {hi!r} remap x
+fix deform all deform 1 x final {_num(lo)} {_num(hi)} y final {_num(lo)} {_num(hi)} z final {_num(lo)} {_num(hi)} remap x
 thermo {DUMP_EVERY}
 run {STEPS_COMPRESS}
 unfix deform
@@ -132,7 +141,12 @@ def run(work: Path, procs: int = 1) -> Path:
     work.mkdir(parents=True, exist_ok=True)
     write_data(work / "packing.data")
     (work / "in.case").write_text(input_script(procs))
-    cmd = [exe, "-in", "in.case", "-log", "log.case", "-screen", "none"]
+    # The screen goes to the captured stdout, line-buffered: an error of one processor
+    # (``ERROR on proc N``) is written to the screen only, and MPI_Abort would drop a buffer.
+    cmd = [exe, "-in", "in.case", "-log", "log.case"]
+    stdbuf = shutil.which("stdbuf")
+    if stdbuf is not None:
+        cmd = [stdbuf, "-oL", "-eL"] + cmd
     if procs > 1:
         mpirun = shutil.which("mpirun")
         if mpirun is None:
