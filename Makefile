@@ -22,9 +22,16 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: scripts/setup pyproject.toml
 	scripts/setup
 
+# The paper's two multiscale computations on 2 ranks: the DEM triaxial (1800 spheres, cached
+# in results/dem_multiscale/dem) against its 8-brick and 1-cell models, then the manufactured
+# DIC experiment against its gmsh-cylinder model. Figures and summary.json in results/.
 demo: setup
 	$(VENV)/bin/granular-ms info
-	$(MPIRUN) $(PY) demos/elastic_cube.py
+	$(MPIRUN) $(PY) demos/dem_multiscale.py --out results/dem_multiscale
+	$(MPIRUN) $(PY) demos/experiment_multiscale.py --out results/experiment_multiscale
+	@echo "figures: results/dem_multiscale/fig8_response.png (q, eps_v vs eps_s: DEM vs multiscale),"
+	@echo "         results/dem_multiscale/fig7_pivs_cells_8.png, results/experiment_multiscale/fig1[0-3]_*.png;"
+	@echo "numbers: results/*/summary.json"
 
 test: setup
 	$(MAKE) --no-print-directory test-serial

@@ -84,7 +84,7 @@ def plot_beta(a, path) -> Path:
     beta = np.where(shearing, a.beta[k - 1], np.nan)[near]
     finite = beta[np.isfinite(beta)]
     lim = float(np.percentile(np.abs(finite), 98)) if finite.size else 1.0
-    _map(ax_m, s[near], z[near], np.zeros(int(near.sum())), cmap="Greys", vmin=0, vmax=5)
+    ax_m.scatter(1e3 * s[near], 1e3 * z[near], c="0.85", s=MARKER, marker="s")
     sc = _map(ax_m, s[near], z[near], beta, cmap="coolwarm", vmin=-lim, vmax=lim)
     fig.colorbar(sc, ax=ax_m, label=r"element $\beta = \Delta\varepsilon_v/\Delta\varepsilon_s$ (> 0 dilative)")
     ax_m.set_ylabel("height (mm)")
