@@ -172,7 +172,8 @@ def run_experiment(args) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="the paper's two multiscale computations, end to end",
-                       description=__doc__.split("\n\n")[0])
+                       description="The paper's two multiscale computations, end to end: "
+                       "dem-multiscale and experiment-multiscale.")
     dsub = p.add_subparsers(dest="demo_command", metavar="DEMO")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
     d = dsub.add_parser("dem-multiscale", help="DEM triaxial vs its 8-brick (or 1-cell) multiscale model",

@@ -144,7 +144,7 @@ class StageRecorder:
     def __init__(self, map_step: int):
         self.map_step = int(map_step)
         self.global_gamma: list[float] = []
-        self.points = self.gamma = self.volumes = None
+        self.points = self.gamma = None
 
     def write(self, solver, step: int) -> None:
         self.global_gamma.append(float(solver.global_gamma))
@@ -242,7 +242,8 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
 
     a = on_root(comm, _analyse, "the DIC analysis")
     t_dic = time.perf_counter() - t0
-    (out / "model").mkdir(parents=True, exist_ok=True) if comm.rank == 0 else None
+    if comm.rank == 0:
+        (out / "model").mkdir(parents=True, exist_ok=True)
     comm.Barrier()
     records, model_summary, rec = solve_model(a, cfg, comm, out / "model")
     t_fe = time.perf_counter() - t0 - t_dic
