@@ -80,3 +80,14 @@ def test_schedule_lands_on_the_stages():
     assert s.shape == (9,) and np.all(np.diff(s) > 0)
     assert np.array_equal(s[2::3], stages[1:])
     assert s[:3] == pytest.approx([0.02 / 3, 0.04 / 3, 0.02])
+
+
+def test_loading_schedule_is_checked():
+    from granular_ms.continuum.triaxial import Loading
+
+    ok = Loading(100e3, 0.06, 3, schedule=(0.01, 0.03, 0.06))
+    assert ok.axial_strains() == pytest.approx([0.0, 0.01, 0.03, 0.06])
+    assert Loading(100e3, 0.06, 3).axial_strains() == pytest.approx([0.0, 0.02, 0.04, 0.06])
+    for bad in ((0.01, 0.03), (0.03, 0.01, 0.06), (0.01, 0.03, 0.05)):
+        with pytest.raises(ValueError, match="schedule"):
+            Loading(100e3, 0.06, 3, schedule=bad)
