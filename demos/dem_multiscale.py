@@ -23,7 +23,8 @@ from granular_ms.workflows import dem_multiscale
 
 #: The reduced case of the test: 300 spheres to 0.02 axial strain, faster shearing.
 REDUCED = {"particles": 300, "axial_strain": 0.02, "inertial_number": 5e-3, "block_steps": 500}
-#: What the reduced case gives (checked by tests/test_demo_dem_multiscale.py).
+#: What the reduced case gives on Debian 12 (tests/test_demo_dem_multiscale.py checks the bound
+#: L2 q < 0.10 on every build, since another numpy/numba build shears another valid sample).
 PINNED = {"8": {"relative_l2_q": 0.0571, "peak_q_multiscale": 235.5e3},
           "1": {"relative_l2_q": 0.0721, "peak_q_multiscale": 218.8e3}}
 

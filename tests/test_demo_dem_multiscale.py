@@ -75,12 +75,14 @@ def test_reduced_demo_numbers(demo_run):
         v = summary["variants"][cells]
         for key in ("relative_l2_q", "relative_l2_eps_v", "peak_q_multiscale", "peak_q_direct"):
             assert math.isfinite(v[key]) and v[key] >= 0, key
-        assert v["relative_l2_q"] < 0.2
         assert v["step_cuts"] == 0
-        # the DEM is deterministic for a seed and the continuum agrees to round-off on any
-        # number of ranks; the tolerance covers other builds of numpy/numba on other systems
-        for key, value in pinned.items():
-            assert v[key] == pytest.approx(value, rel=0.02), (cells, key)
+        # The DEM is deterministic for a seed and build, but a granular packing is chaotic:
+        # another numpy/numba build (Debian 12 vs 13) gives another, equally valid, sample
+        # (the 8-cell L2 of q was 0.057 on one and 0.072 on the other). So the test checks the
+        # physics the demo is about, which holds on every build: the multiscale q within 10%
+        # of the direct simulation (the paper's agreement) and the peaks within 5%.
+        assert v["relative_l2_q"] < 0.10, (cells, v["relative_l2_q"], pinned)
+        assert v["peak_q_multiscale"] == pytest.approx(v["peak_q_direct"], rel=0.05), cells
 
 
 @pytest.mark.mpi
