@@ -15,8 +15,10 @@ from granular_ms.continuum import compat
 #: Accepted names of the ``[solver] linear`` option.
 LINEAR_SOLVERS = ("mumps", "gamg", "hypre", "auto")
 
-#: Above this many global dofs, ``auto`` switches from MUMPS to GMRES + GAMG.
-AUTO_DIRECT_LIMIT = 200_000
+#: Above this many global dofs, ``auto`` switches from MUMPS to GMRES + GAMG. Measured with
+#: benchmarks/fem_triaxial.py: at 29k dofs a Newton iteration takes 8.4 s with MUMPS and
+#: 1.8 s with GAMG on one core, so the direct solver only pays on small meshes.
+AUTO_DIRECT_LIMIT = 20_000
 
 
 def rigid_body_modes(V) -> PETSc.NullSpace:
