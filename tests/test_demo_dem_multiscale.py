@@ -81,7 +81,7 @@ def test_reduced_demo_numbers(demo_run):
         # (the 8-cell L2 of q was 0.057 on one and 0.072 on the other). So the test checks the
         # physics the demo is about, on every build: the multiscale q within 10% of the direct
         # simulation (the goal of the comparison), in L2 and at the peak. (With 300 spheres an
-        # octant holds ~40 of them; its peak μ is noisy: 8-cell peaks were 1% and 7.6% above
+        # octant holds ~40 of them; its peak μ is noisy: 8-cell peaks were 2.5% and 7.6% above
         # the direct one on the two builds.)
         assert v["relative_l2_q"] < 0.10, (cells, v["relative_l2_q"], pinned)
         assert v["peak_q_multiscale"] == pytest.approx(v["peak_q_direct"], rel=0.10), cells
