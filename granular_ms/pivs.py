@@ -34,6 +34,7 @@ import numpy as np
 
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
+from granular_ms.npzformat import open_npz
 
 log = logging.getLogger(__name__)
 
@@ -343,13 +344,7 @@ def save_histories(path: str | os.PathLike, histories: Mapping[str, PivHistory])
 def load_histories(path: str | os.PathLike) -> dict[str, PivHistory]:
     """Read a file written by :func:`save_histories`; errors name the file and the field."""
     path = Path(path)
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise PivError(f"PIV file {path}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise PivError(f"PIV file {path}: not a readable .npz file ({exc})") from None
-    with npz:
+    with open_npz(path, f"PIV file {path}", PivError) as npz:
         if "format" not in npz.files or str(npz["format"]) != FORMAT:
             raise PivError(f"PIV file {path}: not a granular-ms PIV file (format {FORMAT!r})")
         version = int(npz["format_version"])

@@ -15,6 +15,7 @@ import numpy as np
 
 from granular_ms.atomic import atomic_write
 from granular_ms.dem.engine import STATE_ARRAYS, Engine
+from granular_ms.npzformat import open_npz
 
 FORMAT = "granular-ms-dem-checkpoint"
 FORMAT_VERSION = 1
@@ -41,13 +42,7 @@ def save_checkpoint(path: str | os.PathLike, engine: Engine, info: dict,
 def load_checkpoint(path: str | os.PathLike) -> tuple[Engine, dict, dict[str, np.ndarray]]:
     """Read a checkpoint; returns ``(engine, info, arrays)``."""
     path = Path(path)
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise CheckpointError(f"checkpoint {path}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise CheckpointError(f"checkpoint {path}: not a readable .npz file ({exc})") from None
-    with npz:
+    with open_npz(path, f"checkpoint {path}", CheckpointError) as npz:
         if "format" not in npz.files or str(npz["format"]) != FORMAT:
             raise CheckpointError(f"checkpoint {path}: not a {FORMAT} file")
         if int(npz["format_version"]) != FORMAT_VERSION:

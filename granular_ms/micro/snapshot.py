@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from granular_ms.atomic import atomic_write
+from granular_ms.npzformat import open_npz
 
 log = logging.getLogger(__name__)
 
@@ -333,13 +334,7 @@ def load_snapshot(path: str | os.PathLike, *, validate: bool = True) -> Snapshot
     """
     path = Path(path)
     where = f"snapshot {path}"
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise SnapshotError(f"{where}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise SnapshotError(f"{where}: not a readable .npz file ({exc})") from None
-    with npz:
+    with open_npz(path, where, SnapshotError) as npz:
         keys = set(npz.files)
         if "format" not in keys:
             raise SnapshotError(f"{where}: not a granular-ms snapshot (no 'format' field)")
