@@ -56,8 +56,9 @@ def _from_liggghts(args: argparse.Namespace) -> list[Snapshot]:
 
     if not args.atoms or not args.contacts:
         raise SnapshotError("--from liggghts needs --atoms GLOB and --contacts GLOB")
-    return read_snapshots(args.atoms, args.contacts, args.columns, units=args.dump_units,
-                          timestep_size=args.timestep_size)
+    return read_snapshots(args.atoms, args.contacts, args.columns, walls=args.wall_contacts,
+                          wall_columns=args.wall_columns, wall_map=args.wall_map,
+                          units=args.dump_units, timestep_size=args.timestep_size)
 
 
 def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
@@ -71,6 +72,16 @@ def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
                    help="column map of the local dumps: the compute's keywords ('id force "
                    "contactPoint', optionally 'ID:...') or fields 'id1=1,id2=2,fx=4,fy=5,fz=6"
                    ",cpx=..'; default: inferred from 6, 9 or 25 columns")
+    g.add_argument("--wall-contacts", action="append", metavar="GLOB",
+                   help="local dumps of compute wall/gran/local (mesh walls of fix wall/gran; "
+                   "same patterns; repeatable): added as wall contacts, with the wall forces; "
+                   "without them a walled box loses the wall-contact part of the stress")
+    g.add_argument("--wall-columns", metavar="MAP",
+                   help="keywords of compute wall/gran/local ('pos id force ...', optionally "
+                   "'ID:...'; 'pos' is needed); default: inferred from 12 or 15 columns")
+    g.add_argument("--wall-map", metavar="MAP",
+                   help="mesh id -> wall, e.g. '0=z-,1=z+' (walls x- x+ y- y+ z- z+); default: "
+                   "from the contact normals, one box face per mesh")
     g.add_argument("--dump-units", choices=("si", "cgs"), default="si",
                    help="LIGGGHTS unit style of the run (default si)")
     g.add_argument("--timestep-size", type=float, metavar="DT",
@@ -81,7 +92,8 @@ def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
 SOURCES: dict[str, Source] = {
     "snapshots": Source(_from_snapshots, help="granular-ms snapshot files (the DEM writes them)"),
     "liggghts": Source(_from_liggghts, _liggghts_arguments,
-                       help="LIGGGHTS atom dumps (--atoms) and pair/gran/local dumps (--contacts); "
+                       help="LIGGGHTS atom dumps (--atoms), pair/gran/local dumps (--contacts) and "
+                       "wall/gran/local dumps (--wall-contacts); "
                        "one stage per dumped timestep", timestep_column=True),
 }
 

@@ -1,4 +1,4 @@
-"""LIGGGHTS dumps: atom dumps and ``compute pair/gran/local`` dumps → grain-scale snapshots."""
+"""LIGGGHTS dumps: atom dumps, ``compute pair/gran/local`` and ``wall/gran/local`` dumps → snapshots."""
 
 from granular_ms.liggghts.atoms import AtomFrame, atom_frame
 from granular_ms.liggghts.errors import (
@@ -11,9 +11,11 @@ from granular_ms.liggghts.errors import (
     UnknownIdError,
 )
 from granular_ms.liggghts.files import expand
-from granular_ms.liggghts.join import UNITS, read_atoms, read_contacts, read_snapshots, to_snapshots
+from granular_ms.liggghts.join import (
+    UNITS, read_atoms, read_contacts, read_snapshots, read_wall_contacts, to_snapshots)
 from granular_ms.liggghts.local import ColumnMap, ContactFrame, parse_columns
 from granular_ms.liggghts.reader import dump_kind, read_dump
+from granular_ms.liggghts.walls import WallFrame, parse_wall_map
 
 __all__ = [
     "AtomFrame",
@@ -27,13 +29,16 @@ __all__ = [
     "TruncatedDumpError",
     "UNITS",
     "UnknownIdError",
+    "WallFrame",
     "atom_frame",
     "dump_kind",
     "expand",
     "parse_columns",
+    "parse_wall_map",
     "read_atoms",
     "read_contacts",
     "read_dump",
     "read_snapshots",
+    "read_wall_contacts",
     "to_snapshots",
 ]
