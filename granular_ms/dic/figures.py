@@ -35,17 +35,23 @@ def section_direction(a) -> np.ndarray:
     return h / n if n > 1e-9 else np.array([1.0, 0.0])
 
 
-def plot_analysis(a, path: str | Path, title: str | None = None) -> Path:
-    """Write the four-panel PNG of an analysis."""
-    fig = _figure(15.0, 4.6)
-    ax_g, ax_b, ax_c, ax_q = fig.subplots(1, 4, width_ratios=[0.8, 0.8, 1.2, 1.2])
+def section(a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(near, s, z)``: mask of the elements in the section layer, their section coordinate
+    and height above the bottom platen (m)."""
     d = section_direction(a)
     rel = a.centres[:, :2] - np.array(a.specimen.centre)
     s = rel @ d
     off = rel @ np.array([-d[1], d[0]])
     h = float(np.max(a.grid.spacing))
     near = np.abs(off) <= 0.5 * h + 1e-12
-    z = a.centres[:, 2] - a.specimen.z_bottom
+    return near, s, a.centres[:, 2] - a.specimen.z_bottom
+
+
+def plot_analysis(a, path: str | Path, title: str | None = None) -> Path:
+    """Write the four-panel PNG of an analysis."""
+    fig = _figure(15.0, 4.6)
+    ax_g, ax_b, ax_c, ax_q = fig.subplots(1, 4, width_ratios=[0.8, 0.8, 1.2, 1.2])
+    near, s, z = section(a)
     after = min(a.peak_stage + 1, a.num_stages)
     size = 22.0
     sc = ax_g.scatter(1e3 * s[near], 1e3 * z[near], c=a.gamma[-1][near], s=size, marker="s",

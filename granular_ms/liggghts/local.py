@@ -187,8 +187,23 @@ def resolve(columns: list[str], cmap: ColumnMap | None, path, line: int) -> dict
     return out
 
 
+class FilePieces:
+    """Mix-in for a frame read from several file pieces (its ``pieces`` attribute lists
+    ``(path, first_line, rows)``): maps a row back to its file and line for error messages."""
+
+    def locate(self, row: int) -> tuple[object, int]:
+        for path, first, n in self.pieces:
+            if row < n:
+                return path, first + row
+            row -= n
+        raise IndexError(row)
+
+    def where(self) -> str:
+        return ", ".join(f"{p} line {first}" for p, first, _ in self.pieces)
+
+
 @dataclasses.dataclass(eq=False)
-class ContactFrame:
+class ContactFrame(FilePieces):
     """The particle contacts of one timestep (all processors' files joined).
 
     Attributes:
@@ -213,15 +228,6 @@ class ContactFrame:
     def count(self) -> int:
         return int(self.ids.shape[0])
 
-    def locate(self, row: int) -> tuple[object, int]:
-        for path, first, n in self.pieces:
-            if row < n:
-                return path, first + row
-            row -= n
-        raise IndexError(row)
-
-    def where(self) -> str:
-        return ", ".join(f"{p} line {first}" for p, first, _ in self.pieces)
 
 
 def contact_frame(timestep: int, blocks: list[tuple[np.ndarray, object, int]],

@@ -38,7 +38,7 @@ import re
 import numpy as np
 
 from granular_ms.liggghts.errors import DumpFormatError, MissingColumnError
-from granular_ms.liggghts.local import ColumnMap, parse_columns, resolve
+from granular_ms.liggghts.local import ColumnMap, FilePieces, parse_columns, resolve
 from granular_ms.micro.snapshot import WALL_NAMES
 
 #: Wall column maps assumed from the number of columns of the compute when none is given.
@@ -86,7 +86,7 @@ def parse_wall_map(text: str | dict | None) -> dict[int, int] | None:
 
 
 @dataclasses.dataclass(eq=False)
-class WallFrame:
+class WallFrame(FilePieces):
     """The particle–wall contacts of one timestep (all processors' files joined).
 
     Attributes:
@@ -110,16 +110,6 @@ class WallFrame:
     @property
     def count(self) -> int:
         return int(self.particle.shape[0])
-
-    def locate(self, row: int) -> tuple[object, int]:
-        for path, first, n in self.pieces:
-            if row < n:
-                return path, first + row
-            row -= n
-        raise IndexError(row)
-
-    def where(self) -> str:
-        return ", ".join(f"{p} line {first}" for p, first, _ in self.pieces)
 
 
 def _auto_map(columns: list[str], path, line: int) -> ColumnMap:

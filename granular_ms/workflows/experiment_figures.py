@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
-from granular_ms.dic.figures import section_direction
+from granular_ms.dic.figures import section
 
 MARKER = 20.0
 
@@ -24,18 +24,6 @@ def _figure(width: float, height: float):
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
-
-
-def section(a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(near, s, z)``: mask of the elements in the section layer, their section coordinate
-    and height above the bottom platen (m)."""
-    d = section_direction(a)
-    rel = a.centres[:, :2] - np.array(a.specimen.centre)
-    s = rel @ d
-    off = rel @ np.array([-d[1], d[0]])
-    h = float(np.max(a.grid.spacing))
-    near = np.abs(off) <= 0.5 * h + 1e-12
-    return near, s, a.centres[:, 2] - a.specimen.z_bottom
 
 
 def _map(ax, s, z, values, **kw):
