@@ -8,6 +8,7 @@ import logging
 import sys
 
 from granular_ms import __version__
+from granular_ms.errors import GranularMSError
 
 #: Sub-command modules under ``granular_ms.commands``, in the order ``--help`` lists them.
 COMMANDS = ("info", "triaxial", "pivs", "dem", "dic", "demo")
@@ -37,7 +38,17 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except GranularMSError as exc:
+        # a problem the user can fix: one line, the traceback only with -v
+        if args.verbose:
+            logging.getLogger("granular_ms").exception("traceback")
+        print(f"granular-ms {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"granular-ms {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -34,12 +34,13 @@ from pathlib import Path
 from typing import Any
 
 from granular_ms.continuum.triaxial import Loading, Material, SolverOptions
+from granular_ms.errors import InputError
 
 TABLES = ("mesh", "material", "loading", "solver", "provider", "output")
 OUTPUT_KEYS = ("dir", "xdmf")
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A run configuration that cannot be used; the message names the file and the field."""
 
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
+from granular_ms.errors import InputError
 from granular_ms.npzformat import open_npz
 
 log = logging.getLogger(__name__)
@@ -48,7 +49,7 @@ _COMPONENTS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 _CURVES = ("gamma", "eps_v", "eps_s", "p", "q", "mu", "beta")
 
 
-class PivError(ValueError):
+class PivError(InputError):
     """A PIV history or file is malformed or a computation on it is ill-posed."""
 
 

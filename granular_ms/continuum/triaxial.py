@@ -31,6 +31,7 @@ from granular_ms import tensors
 from granular_ms.continuum import compat, drucker_prager, linear_solver
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
+from granular_ms.errors import ComputationError
 from granular_ms.providers.base import PIVField, PointQuery
 
 logger = logging.getLogger(__name__)
@@ -38,7 +39,7 @@ logger = logging.getLogger(__name__)
 PLATENS = ("frictionless", "rough")
 
 
-class ConvergenceError(RuntimeError):
+class ConvergenceError(ComputationError):
     """Newton failed even after the allowed number of step cuts."""
 
 

@@ -15,13 +15,14 @@ import numpy as np
 
 from granular_ms.atomic import atomic_write
 from granular_ms.dem.engine import STATE_ARRAYS, Engine
+from granular_ms.errors import InputError
 from granular_ms.npzformat import open_npz
 
 FORMAT = "granular-ms-dem-checkpoint"
 FORMAT_VERSION = 1
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint file is missing, of another format, or incomplete (the message names it)."""
 
 

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from granular_ms.errors import InputError
 
-class DicError(ValueError):
+
+class DicError(InputError):
     """A DIC file, data set or analysis request that cannot be used.
 
     The message says where: ``"FILE line N: expected X, found Y"`` for file content, the

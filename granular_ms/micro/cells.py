@@ -23,12 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from granular_ms.errors import InputError
 from granular_ms.micro.snapshot import Snapshot
 
 log = logging.getLogger(__name__)
 
 
-class CellError(ValueError):
+class CellError(InputError):
     """A unit cell is empty, degenerate or badly specified; the message names the cell."""
 
 

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from granular_ms.atomic import atomic_write
+from granular_ms.errors import InputError
 from granular_ms.npzformat import open_npz
 
 log = logging.getLogger(__name__)
@@ -72,7 +73,7 @@ _ARRAY_FIELDS = (
 )
 
 
-class SnapshotError(ValueError):
+class SnapshotError(InputError):
     """A snapshot (in memory or on disk) is malformed; the message names the source and field."""
 
 
