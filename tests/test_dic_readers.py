@@ -56,7 +56,8 @@ def write(path, names, *, status=None, disp=None, sep="\t", prefix="", extra_row
     (LDIC, "spam", "spam-ldic"), (OLD, "spam", "spam-old"), (OLD_F14, "spam", "spam-old"),
     (PIXEL, "spam", "spam-pixelSearch"), (TOMOWARP, "tomowarp2", "tomowarp2")])
 def test_voxel_formats_zyx_to_xyz_in_metres(tmp_path, names, fmt, variant):
-    path = write(tmp_path / "f.tsv", names)
+    # every node good: spam-pixelSearch marks searched nodes with 1, the others converged with 2
+    path = write(tmp_path / "f.tsv", names, status=[1.0 if names is PIXEL else 2.0] * 8)
     assert detect_format(path) == fmt
     f = read_field(path, voxel_size=VS)
     assert f.format == variant
