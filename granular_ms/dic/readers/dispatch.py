@@ -40,8 +40,11 @@ def read_field(path: str | Path, format: str | None = None, *, voxel_size: float
                strict: bool = True) -> NodeField:
     """Read one displacement field; ``format`` None means detect it from the header.
 
-    ``voxel_size`` (m per voxel) is needed by the voxel formats (spam, TomoWarp2); the status
-    options are described in each reader.
+    ``voxel_size`` (m per voxel) is needed by the voxel formats (spam, TomoWarp2). The good
+    nodes follow each format's own rule: spam by the kind of file (spam-ldic returnStatus 2,
+    spam-pixelSearch 1, ``min_status`` lowering the bar within the kind), TomoWarp2 by
+    ``Error == 0``, CSV by its ``valid`` column; ``min_cc`` applies to the correlation
+    coefficient of spam pixel searches and TomoWarp2. See docs/dic-formats.md.
     """
     path = Path(path)
     fmt = format or detect_format(path)
