@@ -131,9 +131,10 @@ def status_window(fmt: str, min_status, path) -> tuple[float, float]:
         raise DicError(f"{path}: min_status must be a number, found {min_status!r}") from None
     if not 1.0 <= low <= best:
         allowed = "1 or 2" if best == 2.0 else "1"
-        raise DicError(f"{path}: min_status {min_status:g} does not fit a {fmt} file, whose good "
-                       f"nodes have returnStatus {best:g}; allowed: {allowed} (statuses <= 0 "
-                       "are failed or skipped nodes)")
+        raise DicError(f"{path}: min_status {low:g} (the data set's 'min_status', or "
+                       f"--min-status) does not fit a {fmt} file, whose good nodes have "
+                       f"returnStatus {best:g}; allowed: {allowed} (statuses <= 0 are failed or "
+                       "skipped nodes)")
     return low, best
 
 
