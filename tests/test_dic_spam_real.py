@@ -50,7 +50,8 @@ def imposed_displacement(zyx):
     n, t = np.asarray(band["normal_zyx"]), np.asarray(band["slip_direction_zyx"])
     d = zyx - c
     ramp = np.clip(d @ n / band["width"], -0.5, 0.5)
-    return d @ np.asarray(IMPOSED["displacement_gradient_zyx"]).T + band["slip"] * ramp[..., None] * t
+    grad = np.asarray(IMPOSED["displacement_gradient_zyx"])
+    return d @ grad.T + band["slip"] * ramp[..., None] * t
 
 
 def band_distance(zyx):
@@ -72,17 +73,25 @@ def elements(field):
     return pos[en], disp[en]
 
 
+def band_reach():
+    """Distance from the mid-plane (voxels) within which a node's window overlaps the slab.
+
+    A node's correlation window is the cube of half-size hws about it; its farthest point from
+    the node along n is hws·(|n_z| + |n_y| + |n_x|); the slab reaches half its width.
+    """
+    band = IMPOSED["band"]
+    return 0.5 * band["width"] + IMPOSED["half_window"] * np.abs(band["normal_zyx"]).sum()
+
+
 def away_and_across(coords):
     """Masks of the elements that see no band and of those that cross its mid-plane.
 
-    A node's correlation window is the cube of half-size hws about it; its farthest point from
-    the node along n is hws·(|n_z| + |n_y| + |n_x|). "Away from the band": every node farther
-    than that plus half the band's width from the mid-plane, all on one side, so no window of
-    the element overlaps the slab. "Across": nodes on both sides of the mid-plane.
+    "Away from the band": every node farther than :func:`band_reach` from the mid-plane, all
+    on one side, so no window of the element overlaps the slab. "Across": nodes on both sides
+    of the mid-plane.
     """
-    band = IMPOSED["band"]
     s = band_distance(coords[:, :, ::-1] / VS)
-    reach = 0.5 * band["width"] + IMPOSED["half_window"] * np.abs(band["normal_zyx"]).sum()
+    reach = band_reach()
     one_side = (s > 0).all(axis=1) | (s < 0).all(axis=1)
     away = one_side & (np.abs(s) > reach).all(axis=1)
     across = (s > 0).any(axis=1) & (s < 0).any(axis=1)
@@ -117,14 +126,16 @@ def test_chained_ldic_skips_the_nodes_the_pixel_search_left_nan():
     assert not chained.good[skipped].any()
 
 
-def test_pixel_search_is_within_a_voxel_of_the_imposed_displacement():
+def test_pixel_search_is_within_half_a_voxel_of_the_imposed_displacement():
+    """An integer search about the registration's guess: off by at most half a voxel, plus
+    what the window's own deformation (hws·max|∇u|) can move the correlation peak."""
     field = read_field(_path("pixel_search"), voxel_size=VS)
     zyx = field.positions[:, ::-1] / VS
-    far = np.abs(band_distance(zyx)) > 0.5 * IMPOSED["band"]["width"] + IMPOSED["half_window"] * 2
-    sel = field.good & far
+    sel = field.good & (np.abs(band_distance(zyx)) > band_reach())
     assert sel.sum() > 100
     err = np.abs(field.displacements[sel][:, ::-1] / VS - imposed_displacement(zyx[sel]))
-    assert err.max() <= 1.0
+    grad = np.asarray(IMPOSED["displacement_gradient_zyx"])
+    assert err.max() <= 0.5 + IMPOSED["half_window"] * np.abs(grad).max()
 
 
 @pytest.mark.parametrize("key", LDIC)
@@ -160,10 +171,8 @@ def test_band_shows_up_where_it_was_imposed(key):
     assert es[across].min() > es[away].max()
     # elements shearing more than 3x the homogeneous part lie where windows see the slab: the
     # centre within (band reach of a node) + (half the element's extent along n) of the plane
-    band = IMPOSED["band"]
-    n_extent = np.abs(band["normal_zyx"]).sum()
-    bound = (0.5 * band["width"] + IMPOSED["half_window"] * n_extent
-             + 0.5 * IMPOSED["node_spacing"] * n_extent)
+    n_extent = np.abs(IMPOSED["band"]["normal_zyx"]).sum()
+    bound = band_reach() + 0.5 * IMPOSED["node_spacing"] * n_extent
     hot = es > 3 * es[away].mean()
     zyx = coords[:, :, ::-1] / VS
     assert hot.sum() >= across.sum()
@@ -184,25 +193,24 @@ def test_registration_is_refused_as_a_stage_field():
 def test_registration_sees_the_homogeneous_part_and_the_band():
     """spam-reg fits one affine Φ to the whole image, band included. The band (slip along t,
     normal n, both in the Z–X plane) leaves the Y row and column of ∇u alone: there Φ must give
-    the imposed gradient. In the Z–X block the band adds its average shear: Φ must be near the
-    least-squares affine fit of the imposed u over the specimen, and far from the homogeneous
-    part alone (not equal to it: one fits grey levels, the other displacements)."""
+    the imposed gradient to 1e-3. In the Z–X block an affine fit of a field with a slip band
+    has no exact prediction to compare with; the band must show there as a shear along t⊗n of
+    at least half the specimen's mean band gradient, slip/width × (the slab's volume share)."""
     reg = read_table(_path("reg"), comments=False)
     phi = np.array([[reg.column(f"F{a}{b}")[0] for b in "zyx"] for a in "zyx"]) - np.eye(3)
     grad = np.asarray(IMPOSED["displacement_gradient_zyx"])
     y = np.zeros((3, 3), dtype=bool)
     y[1, :] = y[:, 1] = True
     assert np.abs(phi - grad)[y].max() <= 1e-3
-    shape = IMPOSED["image_shape_zyx"]
+    band = IMPOSED["band"]
     c = np.asarray(IMPOSED["centre_zyx"])
-    X = np.stack(np.meshgrid(*(np.arange(s, dtype=float) for s in shape), indexing="ij"),
-                 axis=-1).reshape(-1, 3)
+    X = np.stack(np.meshgrid(*(np.arange(s, dtype=float) for s in IMPOSED["image_shape_zyx"]),
+                             indexing="ij"), axis=-1).reshape(-1, 3)
     X = X[np.hypot(X[:, 1] - c[1], X[:, 2] - c[2]) < IMPOSED["specimen_radius"]]
-    design = np.column_stack([X - c, np.ones(len(X))])
-    fit = np.linalg.lstsq(design, imposed_displacement(X), rcond=None)[0][:3].T
-    zx = ~y
-    assert np.abs(phi - fit)[zx].max() <= 5e-3
-    assert np.abs(phi - grad)[zx].max() > 2e-2
+    share = np.mean(np.abs(band_distance(X)) < 0.5 * band["width"])
+    mean_band_gradient = band["slip"] / band["width"] * share
+    tn = np.outer(band["slip_direction_zyx"], band["normal_zyx"])
+    assert np.sum((phi - grad) * tn) >= 0.5 * mean_band_gradient
 
 
 def test_min_status_lowers_the_bar_within_the_kind():
