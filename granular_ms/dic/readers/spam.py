@@ -44,9 +44,10 @@ Kind of file, and which nodes are good (``returnStatus`` is compared as an exact
   ``... pixelSearchCC returnStatus error deltaPhiNorm iterations``; its ``iterations`` and
   ``deltaPhiNorm`` are filler, always 1, so they tell nothing). Good: ``returnStatus == 1``
   (searched); −5 is a skipped window. spam-pixelSearch never writes 2. spam's field tools
-  (spam-filterPhiField, spam-passPhiField, spam-mergePhis) write the same header while
-  keeping the statuses of the field they were given, so a file with this header that holds a
-  status 2 carries an ldic result: it is read as ``spam-ldic``, with the ldic rule.
+  (spam-filterPhiField, spam-passPhiField, spam-mergePhis) write the same header, carrying
+  over the statuses of the field they were given (the nodes they correct or interpolate get
+  1), so a file with this header that holds a status 2 carries an ldic result: it is read as
+  ``spam-ldic``, with the ldic rule.
 - ``spam-old`` — any older name (``SubPix…``, ``F11…``): the ldic rule.
 
 ``min_status`` (the data set's option) lowers the bar within the kind: a node is good when
