@@ -227,24 +227,22 @@ def solve_band(q: float, shear: float, outside_plastic: np.ndarray, dip_deg: flo
     sig_nn = -confining - q * math.cos(th) ** 2
     sig_ns = q * math.sin(th) * math.cos(th)
 
-    def state(jn: float) -> BandState:
+    def state(jn: float) -> tuple[BandState, np.ndarray]:
         jump = shear * s + jn * n
         e_b = outside_plastic + 0.5 * (np.outer(jump, n) + np.outer(n, jump))
         ev, es = invariants(e_b)
         beta = ev / es
-        dev = e_b - ev / 3.0 * np.eye(3)
-        unit = (2.0 / 3.0) * dev / es          # s_b / q_b
+        unit = (2.0 / 3.0) * (e_b - ev / 3.0 * np.eye(3)) / es     # s_b / q_b (coaxial flow)
         q_b = sig_ns / float(n @ unit @ s)
         mu = mu_cv + beta
-        return BandState(jump, e_b, es, beta, mu, q_b, -q_b / mu)
+        return BandState(jump, e_b, es, beta, mu, q_b, -q_b / mu), unit
 
     def residual(jn: float) -> float:
-        b = state(jn)
-        return b.p + b.q * float(n @ ((2.0 / 3.0) * (b.plastic - np.trace(b.plastic) / 3.0 * np.eye(3))
-                                    / b.dlam) @ n) - sig_nn
+        b, unit = state(jn)
+        return b.p + b.q * float(n @ unit @ n) - sig_nn
 
     jn = brentq(residual, -0.5 * shear, 0.8 * shear, xtol=1e-16, rtol=1e-13, maxiter=200)
-    return state(jn)
+    return state(jn)[0]
 
 
 @dataclass
