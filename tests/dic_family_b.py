@@ -392,6 +392,9 @@ LDIC_COLUMNS = ("NodeNumber", "Zpos", "Ypos", "Xpos",
                 "Fxz", "Fxy", "Fxx", "Xdisp", "error", "iterations", "returnStatus", "deltaPhiNorm")
 
 SAND, MEMBRANE, FLUID, MASKED = 0, 1, 2, 3
+#: Sand nodes failing in each scan, by spam returnStatus: iteration limit, no initial guess
+#: (chained on a pixel search that gave NaN), diverged.
+FAILURES = {1.0: 3, -7.0: 2, -1.0: 1}
 
 
 def classify(nodes: np.ndarray, geo: Geometry, kin: Kinematics, k: int) -> np.ndarray:
@@ -435,20 +438,19 @@ def stage_table(nodes: np.ndarray, u: np.ndarray, grad: np.ndarray, region: np.n
     status[skipped] = -5.0
 
     sand = region == SAND
-    draw = rng.random(m)
     status[sand & poor] = -5.0
-    limit = sand & ~poor & (draw < 0.0015)
+    # a few transient failures per scan, drawn among the well-textured sand nodes
+    pick = rng.choice(np.flatnonzero(sand & ~poor), size=sum(FAILURES.values()), replace=False)
+    limit, no_guess, diverged = np.split(pick, np.cumsum([FAILURES[1.0], FAILURES[-7.0]]))
     status[limit] = 1.0
     iterations[limit] = 50.0
-    dphi[limit] = rng.uniform(2e-3, 2e-2, int(limit.sum()))
-    disp[limit] += rng.normal(0.0, 0.3, size=(int(limit.sum()), 3))
-    no_guess = sand & ~poor & (draw >= 0.0015) & (draw < 0.0025)
+    dphi[limit] = rng.uniform(2e-3, 2e-2, limit.size)
+    disp[limit] += rng.normal(0.0, 0.3, size=(limit.size, 3))
     status[no_guess] = -7.0
-    diverged = sand & ~poor & (draw >= 0.0025) & (draw < 0.003)
     status[diverged] = -1.0
-    iterations[diverged] = rng.integers(5, 50, int(diverged.sum()))
-    dphi[diverged] = rng.uniform(0.5, 5.0, int(diverged.sum()))
-    disp[diverged] += rng.normal(0.0, 2.0, size=(int(diverged.sum()), 3))
+    iterations[diverged] = rng.integers(5, 50, diverged.size)
+    dphi[diverged] = rng.uniform(0.5, 5.0, diverged.size)
+    disp[diverged] += rng.normal(0.0, 2.0, size=(diverged.size, 3))
 
     missing = (status == -5.0) | (status == -7.0)
     disp[missing] = np.nan
