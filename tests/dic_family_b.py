@@ -263,7 +263,7 @@ class History:
 def build_history(stages: list[StagePlan] | None = None) -> History:
     """Integrate the plan: stress, strain increments and the band per stage."""
     stages = plan() if stages is None else stages
-    young, bulk = elastic_moduli(SHEAR_MODULUS, POISSON)
+    _, bulk = elastic_moduli(SHEAR_MODULUS, POISSON)
     h = History()
     h.kind.append("reference")
     h.q.append(0.0)
@@ -303,7 +303,7 @@ def build_history(stages: list[StagePlan] | None = None) -> History:
 # --- the DIC grid and the displacement fields -----------------------------------------------
 @dataclass(frozen=True)
 class Geometry:
-    """Grid and specimen in the image frame, m (x y z); node axes in voxels too."""
+    """Node axes and the specimen in the image frame of the reference scan, m (x y z)."""
 
     x: np.ndarray
     y: np.ndarray

@@ -152,11 +152,12 @@ def test_band_orientation_is_as_declared(dataset, history):
     # the displacement jumps by t·j across the slab, along the declared normal
     c = np.array(truth["stages"][7]["band_point"])
     b = history.band[7]
+    no_strain = np.zeros((3, 3))                         # the band's jump alone
     u, _ = fam.displacement(np.array([c - 0.6 * fam.BAND_THICKNESS * n, c + 0.6 * fam.BAND_THICKNESS * n]),
-                            np.zeros((3, 3)), b, c - [0, 0, 0.03], c)
+                            no_strain, b, c, c)
     np.testing.assert_allclose(u[1] - u[0], fam.BAND_THICKNESS * b.jump, rtol=1e-12)
     u, _ = fam.displacement(np.array([c - 2 * fam.BAND_THICKNESS * fam.band_frame(62, 30)[2], c]),
-                            np.zeros((3, 3)), b, c, c)
+                            no_strain, b, c, c)
     np.testing.assert_allclose(u[0], u[1], atol=1e-15)                           # along the strike
 
 
