@@ -114,6 +114,9 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--data", default=None, metavar="DIR",
                    help="DIC data set (stage_K.tsv|csv, load_curve.csv, dic.json); default: a "
                    "manufactured Hostun-like one written into OUT/data")
+    p.add_argument("--mesh", choices=("cylinder", "dic-bricks"), default=d.mesh,
+                   help="FE mesh: the gmsh cylinder, or trilinear bricks whose nodes are the DIC "
+                   f"element centroids (the paper's Fig. 9) (default {d.mesh})")
     p.add_argument("--mesh-size", type=float, default=d.mesh_size,
                    help=f"element size of the gmsh cylinder, m (default {d.mesh_size})")
     p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
@@ -123,6 +126,19 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--threshold", type=float, default=d.threshold,
                    help=f"band: accumulated eps_s above this (default {d.threshold})")
     p.add_argument("--poisson", type=float, default=d.poisson, help=f"assumed (default {d.poisson})")
+    p.add_argument("--central", type=float, metavar="F", default=d.central,
+                   help="band beta: average over the band elements in the central region "
+                   "(fraction F of radius and height); the band itself spans the specimen")
+    p.add_argument("--elastic-stages", type=int, default=d.elastic_stages,
+                   help="impose the elastic stages 1..N (default: found on the load curve)")
+    p.add_argument("--mu-cv", type=float, default=d.mu_cv,
+                   help="impose mu_cv (default: -q/p at the end of the elastic stages)")
+    p.add_argument("--voxel-size", type=float, default=d.voxel_size,
+                   help="m per voxel of spam / TomoWarp2 fields (default: dic.json)")
+    p.add_argument("--displacements", choices=("incremental", "total"), default=d.displacements,
+                   help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
+    p.add_argument("--confining", type=float, default=d.confining,
+                   help="confining pressure, Pa (default: dic.json)")
     p.add_argument("--spacing", type=int, default=d.spacing,
                    help=f"manufactured data: DIC node spacing, voxels (default {d.spacing})")
     p.add_argument("--seed", type=int, default=d.seed, help=f"manufactured data: seed (default {d.seed})")
@@ -132,21 +148,31 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
 def experiment_config(args):
     from granular_ms.workflows.experiment_multiscale import ExperimentConfig
 
-    return ExperimentConfig(data=args.data, mesh_size=args.mesh_size, cell=args.cell,
-                            steps_per_stage=args.steps_per_stage, threshold=args.threshold,
-                            poisson=args.poisson, spacing=args.spacing, seed=args.seed,
+    return ExperimentConfig(data=args.data, mesh=args.mesh, mesh_size=args.mesh_size,
+                            cell=args.cell, steps_per_stage=args.steps_per_stage,
+                            threshold=args.threshold, poisson=args.poisson, central=args.central,
+                            elastic_stages=args.elastic_stages, mu_cv=args.mu_cv,
+                            voxel_size=args.voxel_size, displacements=args.displacements,
+                            confining=args.confining, spacing=args.spacing, seed=args.seed,
                             linear_solver=args.linear_solver)
 
 
 def report_experiment(summary: dict, out) -> None:
     c = summary["calibration"]
     print(f"DIC: {summary['stages']} stages, {c['elements']} elements ({c['band_elements']} in the band); "
-          f"G = {c['shear_modulus'] / 1e6:.4g} MPa (nu = {c['poisson']:g}), mu_cv = {c['mu_cv']:.3f}")
+          f"G = {c['shear_modulus'] / 1e6:.4g} MPa (nu = {c['poisson']:g}), mu_cv = {c['mu_cv']:.3f}; "
+          f"elastic stages 1..{c['last_elastic_stage']}, band from stage {c['split_stage']}")
     cmp = summary["comparison"]
+    b = summary["band"]
     print(f"multiscale: relative L2 difference of q {100 * cmp['relative_l2_q']:.2f} %; peak q "
           f"{cmp['peak_q_multiscale'] / 1e3:.1f} kPa (experiment {cmp['peak_q_experiment'] / 1e3:.1f} kPa); "
-          f"band overlap (eps_s > {summary['band']['threshold']:g}) at stage {summary['band']['stage']}: "
-          + ("none" if summary['band']['overlap'] is None else f"{100 * summary['band']['overlap']:.0f} %"))
+          f"final q {cmp['final_q_multiscale'] / 1e3:.1f} kPa (experiment {cmp['final_q_experiment'] / 1e3:.1f} kPa); "
+          f"band overlap (eps_s > {b['threshold']:g}) at stage {b['stage']}: "
+          + ("none" if b['overlap'] is None else f"{100 * b['overlap']:.0f} %")
+          + ("" if b.get("mean_eps_s_ratio") is None else
+             f", mean eps_s over the measured band {b['mean_eps_s_model']:.3f} (measured {b['mean_eps_s_measured']:.3f})"))
+    for w in summary.get("warnings", []):
+        print(f"WARNING: {w}")
     print(f"figures: {', '.join(f'{out}/{name}' for name in summary['figures'].values())}; "
           f"numbers in {out}/summary.json ({summary['wall_time_s']['total']:.0f} s on "
           f"{summary['ranks']} rank(s))")

@@ -115,11 +115,11 @@ def register(sub) -> None:
     a.add_argument("--average", choices=("median", "volume"), default="median",
                    help="region beta from the element median (default) or the volume-average increment")
     a.add_argument("--poisson", type=float, default=0.3, help="assumed Poisson's ratio (default 0.3)")
-    a.add_argument("--fit-fraction", type=float, default=0.3,
-                   help="linear part of the load curve: q <= F q_max (default 0.3)")
-    a.add_argument("--onset-tolerance", type=float, default=0.02,
-                   help="onset of plasticity: q below the line by this fraction (default 0.02)")
-    a.add_argument("--mu-cv", type=float, help="impose mu_cv instead of -q/p at the onset")
+    a.add_argument("--plastic-fraction", type=float, default=0.5,
+                   help="elastic stages: those whose axial strain increment the elastic line "
+                   "explains but for less than this fraction (default 0.5)")
+    a.add_argument("--mu-cv", type=float, help="impose mu_cv instead of -q/p at the end of the "
+                   "elastic stages")
     a.add_argument("--elastic-stages", type=int, help="impose the elastic stages 1..N")
     a.add_argument("--critical-stage", type=int, help="first critical-state stage (default: the last; 0: none)")
     a.add_argument("--no-xdmf", action="store_true", help="do not write strain_fields.xdmf")
@@ -198,7 +198,7 @@ def _analyse(args, comm, rank):
         specimen = Specimen((cx, cy), r, zb, zt)
     a = analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
                         central=args.central, confining=args.confining, poisson=args.poisson,
-                        fit_fraction=args.fit_fraction, onset_tolerance=args.onset_tolerance,
+                        plastic_fraction=args.plastic_fraction,
                         mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
                         critical_stage=args.critical_stage, average=args.average)
     out: Path = args.out
@@ -225,7 +225,11 @@ def _analyse(args, comm, rank):
         c = a.calibration
         print(f"{a.num_stages} stages, {len(a.elements)} elements kept "
               f"({a.cropping.report['dropped_nodes']} bad nodes), {int(a.in_band.sum())} in the band; "
-              f"peak stage {c.peak_stage}, elastic stages 1..{c.last_elastic_stage}; "
-              f"mu_cv = {c.mu_cv:.4f}, G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:g}); "
-              f"beta outside frozen at {a.beta_outside[-1]:.4f}")
+              f"peak stage {c.peak_stage}, elastic stages 1..{c.last_elastic_stage}, band and "
+              f"outside part at stage {a.split_stage}; mu_cv = {c.mu_cv:.4f}, "
+              f"G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:g}); beta outside ends at "
+              f"{a.beta_outside[-1]:.4f}")
+        print(f"elastic stages: {c.reason}")
+        for w in a.warnings:
+            print(f"WARNING: {w}")
     return written

@@ -16,6 +16,8 @@ Units are metres; z is the axial direction of the triaxial test.
   ``box(comm, lengths, cells=(2, 2, 2))``.
 - :func:`grid` -- trilinear bricks whose nodes are the tensor product of three 1D coordinate
   arrays (DIC cell centroids, possibly non-uniform).
+- :func:`dic_bricks` -- the :func:`grid` on the largest box of DIC element centroids of a
+  cropped specimen (the paper's Fig. 9 mesh).
 - :func:`from_config` -- one of the above from a run-configuration table.
 """
 
@@ -395,6 +397,48 @@ def grid(comm, x: Sequence[float], y: Sequence[float], z: Sequence[float], rank:
     return _tagged(mesh, "grid", dimensions)
 
 
+def dic_bricks(comm, centres: np.ndarray, rank: int = 0) -> TaggedMesh:
+    """The paper's Fig. 9 mesh: trilinear bricks whose nodes are DIC element centroids.
+
+    ``centres`` ``(E, 3)`` are the centroids of the kept DIC elements (m, on a regular lattice,
+    possibly with holes where elements were dropped). The mesh is the :func:`grid` on the
+    largest box of lattice points, centred on the axis x = y = 0, whose every point is a
+    centroid: all z levels between the lowest and the highest one that are complete over
+    that square. Every rank passes the same centres.
+    """
+    c = np.asarray(centres, float)
+    if c.ndim != 2 or c.shape[1] != 3 or c.shape[0] < 8:
+        raise ValueError(f"dic_bricks: need (E >= 8, 3) element centres, found shape {c.shape}")
+    axes, index = [], []
+    for d in range(3):
+        step = np.min(np.diff(np.unique(np.round(c[:, d], 12)))) if np.unique(c[:, d]).size > 1 else 1.0
+        i = np.round((c[:, d] - c[:, d].min()) / step).astype(int)
+        axes.append(c[:, d].min() + step * np.arange(i.max() + 1))
+        index.append(i)
+    occupied = np.zeros([len(a) for a in axes], dtype=bool)
+    occupied[index[0], index[1], index[2]] = True
+    ic = [int(np.argmin(np.abs(axes[d]))) for d in range(2)]  # the lattice column nearest the axis
+    best = None
+    for h in range(1, max(occupied.shape[:2])):
+        lo, hi = [ic[d] - h // 2 for d in range(2)], [ic[d] - h // 2 + h for d in range(2)]
+        if min(lo) < 0 or hi[0] >= occupied.shape[0] or hi[1] >= occupied.shape[1]:
+            break
+        full = occupied[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1].all(axis=(0, 1))
+        levels = np.flatnonzero(full)
+        if levels.size < 2:
+            break
+        # the longest run of consecutive complete levels
+        runs = np.split(levels, np.flatnonzero(np.diff(levels) > 1) + 1)
+        run = max(runs, key=len)
+        if len(run) < 2:
+            break
+        best = (lo, hi, run[0], run[-1])
+    if best is None:
+        raise ValueError("dic_bricks: the element centres hold no complete box of 2 x 2 x 2 points")
+    lo, hi, k0, k1 = best
+    return grid(comm, axes[0][lo[0]:hi[0] + 1], axes[1][lo[1]:hi[1] + 1], axes[2][k0:k1 + 1], rank)
+
+
 # --------------------------------------------------------------------------- configuration
 
 #: Fields of each mesh kind in a configuration table: (required, optional).
@@ -452,6 +496,7 @@ __all__ = [
     "TaggedMesh",
     "box",
     "cylinder",
+    "dic_bricks",
     "from_config",
     "grid",
     "grid_cells",

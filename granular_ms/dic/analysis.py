@@ -5,26 +5,33 @@
 1. the fields of stages 1..N on one regular grid (:class:`~granular_ms.dic.grid.RegularGrid`;
    another grid in a later file is an error naming the file and line);
 2. the specimen (given or estimated) and the cropping (:func:`~granular_ms.dic.grid.crop`);
-3. per increment k (stage k−1 → k) and kept element: Δε from Eq. 3.1
+3. the load curve (:func:`~granular_ms.dic.calibration.calibrate`): E, G (assumed ν), the
+   elastic stages, μ_cv = −q/p at their end, the peak stage;
+4. per increment k (stage k−1 → k) and kept element: Δε from Eq. 3.1
    (:func:`~granular_ms.dic.strain.element_strains`; the increment of total fields is
-   u_k − u_{k−1}), then Δε_v, Δε_s and β = Δε_v/Δε_s, and γ = Σ Δε_s (Fig. 10);
-4. the band (:func:`~granular_ms.dic.band.identify_band`) on γ of the last stage;
-5. the volume-average strain increment of the band, of the rest and of all kept elements, as
-   :class:`~granular_ms.pivs.PivHistory` objects (β = Δε̄_v/Δε̄_s of the average increment);
-   the global accumulated deviatoric strain ε_s,global = Σ Δε_s(Δε̄) of all kept elements;
-   the β of each region per increment: by default the **median of its elements' β**, which
-   is insensitive to the elements straddling the band edge (their interpolated strain mixes
-   band and block kinematics and shows a spurious volume change even for isochoric band
-   shear) and to noisy elements; ``average="volume"`` takes the ratio of the volume-average
-   increments instead;
-6. the load curve (:func:`~granular_ms.dic.calibration.calibrate`): E, G (assumed ν), onset of
-   plasticity, μ_cv, elastic stages, peak stage;
-7. the PIV curves of the paper: β = 0 for the elastic stages and from the critical-state stage
-   on (default: the last stage), β outside the band frozen at its peak-stage value after the
-   peak stage, μ = β + μ_cv (2.16).
+   u_k − u_{k−1}), Δε_v, Δε_s and γ = Σ Δε_s (Fig. 10); the plastic part
+   Δε^p = Δε − Δε^e with the elastic part of the load curve's stress increment
+   (:mod:`granular_ms.dic.plastic`) and the element's plastic β = Δε_v^p/Δε_s^p;
+5. the band (:func:`~granular_ms.dic.band.identify_band`): every kept element of the whole
+   specimen whose γ at the last stage exceeds ``threshold``; ``central`` only restricts the
+   elements whose β is averaged into the band curve;
+6. the localisation stage (:func:`~granular_ms.dic.plastic.localisation_stage`): the first
+   plastic stage whose increment concentrates in the band; before it the response is
+   homogeneous, from it on band and outside part;
+7. the β of each region per increment: by default the **median of its elements' plastic β**,
+   insensitive to the elements straddling the band edge (their interpolated strain mixes
+   band and block kinematics) and to noisy elements; ``average="volume"`` takes the ratio of
+   the volume-average plastic increments instead;
+8. the PIV curves: β = 0 in the elastic stages and from the critical-state stage on (default:
+   the last stage); before the localisation stage band and outside follow the homogeneous β
+   of all kept elements; from it on the band follows its own curve and the outside its own
+   while it flows (median plastic Δε_s at least ``outside_flow`` of its median Δε_s), else
+   holds its last value (an elastically unloading block keeps the friction it had); μ = β +
+   μ_cv (2.16).
 
-Element β in the per-stage fields is the measured ratio Δε_v/Δε_s of the element (no rule
-applied; NaN where Δε_s < ``min_shear``). Tension positive, SI units.
+Element β in the per-stage fields is the measured ratio Δε_v/Δε_s of the total increment (no
+rule applied; NaN where Δε_s < ``min_shear``); ``beta_plastic`` that of the plastic part.
+Tension positive, SI units.
 """
 
 from __future__ import annotations
@@ -37,7 +44,8 @@ import numpy as np
 
 from granular_ms.dic import band as band_mod
 from granular_ms.dic import strain
-from granular_ms.dic.calibration import CurveCalibration, calibrate
+from granular_ms.dic import plastic as plastic_mod
+from granular_ms.dic.calibration import PLASTIC_FRACTION, CurveCalibration, calibrate
 from granular_ms.dic.dataset import Dataset
 from granular_ms.dic.errors import DicError
 from granular_ms.dic.grid import Cropping, RegularGrid, Specimen, crop, estimate_specimen
@@ -60,19 +68,23 @@ class Options:
             default one node spacing (the largest of the three).
         specimen: the specimen geometry; default estimated from the good nodes.
         threshold: band threshold on the accumulated deviatoric strain (0.15, the paper's).
-        central: look for the band in the central region of this fraction of radius and height
-            (None: the whole kept specimen); see :mod:`granular_ms.dic.band`.
+        central: average the band's β over its elements in the central region of this fraction
+            of radius and height (None: the whole band); the band itself is always found in the
+            whole kept specimen; see :mod:`granular_ms.dic.band`.
         confining: confining pressure σ_c (magnitude) for p = −σ_c − q/3.
         poisson: assumed Poisson's ratio for G from the load curve.
-        fit_fraction, onset_tolerance: see :mod:`granular_ms.dic.calibration`.
-        mu_cv: impose μ_cv instead of −q/p at the onset of plasticity.
+        plastic_fraction: threshold of the elastic-stage rule (:mod:`granular_ms.dic.calibration`).
+        mu_cv: impose μ_cv instead of −q/p at the end of the elastic stages.
         elastic_stages: impose the number of elastic stages (stages 1..n).
         critical_stage: first stage at critical state (β = 0 there and after); default the last
             stage; 0 means none.
         min_shear: below this Δε_s an element's β is undefined (NaN).
         average: how a region's β is formed from its elements: ``"median"`` (default), the
-            median of the elements' β, or ``"volume"``, Δε̄_v/Δε̄_s of the volume-average
-            increment (see the module docstring).
+            median of the elements' plastic β, or ``"volume"``, Δε̄_v^p/Δε̄_s^p of the
+            volume-average plastic increment (see the module docstring).
+        localisation_ratio: see :mod:`granular_ms.dic.plastic`.
+        outside_flow: the outside flows when its median plastic Δε_s is at least this
+            fraction of its median Δε_s.
     """
 
     kind: str = "incremental"
@@ -82,13 +94,14 @@ class Options:
     central: float | None = None
     confining: float | None = None
     poisson: float = 0.3
-    fit_fraction: float = 0.3
-    onset_tolerance: float = 0.02
+    plastic_fraction: float = PLASTIC_FRACTION
     mu_cv: float | None = None
     elastic_stages: int | None = None
     critical_stage: int | None = None
     min_shear: float = 1e-9
     average: str = "median"
+    localisation_ratio: float = plastic_mod.LOCALISATION_RATIO
+    outside_flow: float = 0.5
 
 
 AVERAGES = ("median", "volume")
@@ -107,12 +120,18 @@ class DicAnalysis:
         eps_v, eps_s, beta: ``(N, E)`` Δε_v, Δε_s and β of the increment ending at stage k
             (row k − 1).
         gamma: ``(N, E)`` accumulated Σ Δε_s up to stage k; ``eps_v_total`` the same for Δε_v.
-        in_band: ``(E,)`` band mask.
+        beta_plastic: ``(N, E)`` Δε_v^p/Δε_s^p of the plastic part of the increment.
+        in_band: ``(E,)`` band mask (whole specimen); ``band_averaged`` the band elements
+            whose β forms the band curve (those in the central region, if one is set).
         histories: ``{"global", "band", "outside"}`` volume-average histories (raw β).
         curve: the load curve; ``calibration`` what it gave.
         beta_band, beta_outside, beta_all: ``(N + 1,)`` β after the rules (module docstring);
             ``mu_cv`` and μ = β + μ_cv.
         critical_stage: first critical-state stage (0: none).
+        split_stage: the localisation stage (band and outside part from it on; N + 1: never).
+        localisation: ``(N,)`` band/outside ratio of median Δε_s per increment.
+        outside_flowing: ``(N + 1,)`` whether the outside flows at each stage.
+        warnings: implausible outcomes, in words (also logged).
         sources: the files read, by stage.
     """
 
@@ -128,7 +147,9 @@ class DicAnalysis:
     beta: np.ndarray
     gamma: np.ndarray
     eps_v_total: np.ndarray
+    beta_plastic: np.ndarray
     in_band: np.ndarray
+    band_averaged: np.ndarray
     histories: dict
     curve: LoadCurve
     calibration: CurveCalibration
@@ -136,11 +157,16 @@ class DicAnalysis:
     beta_outside: np.ndarray
     beta_all: np.ndarray
     beta_measured: dict
+    beta_total: dict
     critical_stage: int
+    split_stage: int
+    localisation: np.ndarray
+    outside_flowing: np.ndarray
     options: Options
     sources: list = field(default_factory=list)
     formats: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
 
     @property
     def num_stages(self) -> int:
@@ -153,6 +179,16 @@ class DicAnalysis:
     @property
     def peak_stage(self) -> int:
         return self.calibration.peak_stage
+
+    def split_reason(self) -> str:
+        """Why band and outside part at :attr:`split_stage`, in words."""
+        r = self.options.localisation_ratio
+        if self.split_stage > self.num_stages:
+            return f"no increment concentrates in the band (median eps_s ratio < {r:g})"
+        k = self.split_stage
+        return (f"stage {k} is the first plastic stage whose increment concentrates in the band: "
+                f"median eps_s of the band / of the rest = {self.localisation[k - 1]:.3g} >= {r:g}"
+                + (f" (stage {k - 1}: {self.localisation[k - 2]:.3g})" if k >= 2 else ""))
 
     @property
     def eps_s_global(self) -> np.ndarray:
@@ -174,6 +210,8 @@ class DicAnalysis:
             "beta_outside_measured": self.beta_measured["outside"],
             "beta_all_measured": self.beta_measured["global"],
             "beta_band_volume_average": h["band"].beta,
+            "beta_band_total": self.beta_total["band"],
+            "beta_outside_total": self.beta_total["outside"],
             "gamma_band": h["band"].gamma,
             "eps_v_global": h["global"].eps_v,
             "axial_strain": self.curve.axial_strain[[self.curve.row_of(int(s)) for s in self.stages]],
@@ -201,7 +239,19 @@ class DicAnalysis:
             "onset": {"line": c.onset_record, "axial_strain": c.onset_axial_strain,
                       "q": c.onset_q, "p": c.onset_p},
             "elastic_fit_records": c.fit_records,
+            "elastic_stages": {"last": c.last_elastic_stage, "source": c.elastic_source,
+                               "reason": c.reason, "plastic_fraction": list(c.plastic_fraction),
+                               "threshold": c.threshold, "margin": c.margin},
+            "split_stage": self.split_stage,
+            "localisation": {"ratio": [_finite(v) for v in self.localisation],
+                             "threshold": self.options.localisation_ratio,
+                             "reason": self.split_reason()},
+            "outside_flowing": [bool(v) for v in self.outside_flowing],
+            "peak_mu": c.peak_mu,
+            "beta": "plastic: dilatancy of the DIC increment less the elastic strain of the "
+                    "load curve's stress increment (K, G above)",
             "beta_outside_frozen": float(self.beta_outside[-1]),
+            "warnings": list(self.warnings),
             "band": {"threshold": self.options.threshold, "central": self.options.central,
                      "average": self.options.average},
             "displacements": self.options.kind,
@@ -244,13 +294,30 @@ def analyse_dataset(dataset: Dataset, **options) -> DicAnalysis:
     return result
 
 
-def _rules(raw: np.ndarray, last_elastic: int, critical: int) -> np.ndarray:
-    beta = np.array(raw, float)
-    stages = np.arange(len(beta))
-    beta[stages <= last_elastic] = 0.0
-    if critical > 0:
-        beta[stages >= critical] = 0.0
-    return beta
+
+
+def _finite(v):
+    v = float(v)
+    return v if np.isfinite(v) else None
+
+
+def _region_beta(beta_p, d_plastic, volumes, mask, average):
+    """``(N + 1,)`` measured plastic β of a region per stage (NaN at stage 0 / when undefined)."""
+    out = np.full(beta_p.shape[0] + 1, np.nan)
+    if not mask.any():
+        return out
+    if average == "median":
+        with np.errstate(all="ignore"):
+            b = beta_p[:, mask]
+            ok = np.isfinite(b).any(axis=1)
+            out[1:][ok] = np.nanmedian(b[ok], axis=1)
+        return out
+    w = volumes[mask] / volumes[mask].sum()
+    for k in range(beta_p.shape[0]):
+        avg = np.einsum("e,eij->ij", w, d_plastic(k)[mask])
+        ev, es, b = strain.increment_invariants(avg[None])
+        out[k + 1] = b[0]
+    return out
 
 
 def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Options()) -> DicAnalysis:
@@ -259,6 +326,10 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
         raise DicError(f"analysis: kind must be 'incremental' or 'total', found {options.kind!r}")
     if options.average not in AVERAGES:
         raise DicError(f"analysis: average must be one of {AVERAGES}, found {options.average!r}")
+    if not options.localisation_ratio > 1:
+        raise DicError(f"analysis: localisation_ratio must be > 1, found {options.localisation_ratio}")
+    if not 0 < options.outside_flow < 1:
+        raise DicError(f"analysis: outside_flow must lie in (0, 1), found {options.outside_flow}")
     if not fields:
         raise DicError("analysis: no displacement fields")
     timings = {}
@@ -273,6 +344,14 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
         disp[k, order] = f.displacements
         good[k, order] = f.good
     timings["grid"] = time.perf_counter() - t
+
+    stages = np.arange(n_st + 1)
+    cal = calibrate(curve, stages, confining=options.confining, poisson=options.poisson,
+                    plastic_fraction=options.plastic_fraction, mu_cv=options.mu_cv,
+                    elastic_stages=options.elastic_stages)
+    rows = [curve.row_of(int(s)) for s in stages]
+    p_stage = curve.p[rows] if np.all(np.isfinite(curve.p[rows])) else None
+    dq, dp = plastic_mod.stress_increments(curve.q[rows], p_stage)
 
     t = time.perf_counter()
     specimen = options.specimen or estimate_specimen(grid, good.all(axis=0))
@@ -291,23 +370,32 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     eps_v = np.empty((n_st, ne))
     eps_s = np.empty((n_st, ne))
     beta = np.empty((n_st, ne))
+    eps_s_p = np.empty((n_st, ne))
+    beta_p = np.empty((n_st, ne))
 
     def increment(k: int) -> np.ndarray:
-        """Element strain increments ``(E, 3, 3)`` of stage k−1 → k (row k of ``disp``)."""
+        """Element strain increments ``(E, 3, 3)`` of stage k → k+1 (row k of ``disp``)."""
         du = disp[k] - disp[k - 1] if options.kind == "total" and k > 0 else disp[k]
         return strain.element_strains(coords, du[conn])
 
+    def plastic_increment(k: int) -> np.ndarray:
+        return plastic_mod.plastic_part(increment(k), dq[k], dp[k], cal.shear_modulus,
+                                        cal.bulk_modulus)
+
     for k in range(n_st):
-        eps_v[k], eps_s[k], beta[k] = strain.increment_invariants(increment(k), options.min_shear)
+        d_eps = increment(k)
+        eps_v[k], eps_s[k], beta[k] = strain.increment_invariants(d_eps, options.min_shear)
+        d_p = plastic_mod.plastic_part(d_eps, dq[k], dp[k], cal.shear_modulus, cal.bulk_modulus)
+        _, eps_s_p[k], beta_p[k] = strain.increment_invariants(d_p, options.min_shear)
     gamma = np.cumsum(eps_s, axis=0)
     eps_v_total = np.cumsum(eps_v, axis=0)
     timings["strain"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    in_band = band_mod.identify_band(centres, gamma[-1], specimen, options.threshold,
-                                     options.central)
-    regions = {"global": np.ones(ne, dtype=bool), "band": in_band, "outside": ~in_band}
-    stages = np.arange(n_st + 1)
+    in_band = band_mod.identify_band(centres, gamma[-1], specimen, options.threshold, None)
+    averaged = band_mod.identify_band(centres, gamma[-1], specimen, options.threshold,
+                                      options.central)
+    regions = {"global": np.ones(ne, dtype=bool), "band": averaged, "outside": ~in_band}
     acc = {name: np.zeros((n_st + 1, 3, 3)) for name in regions}
     for k in range(n_st):  # recomputed rather than stored: the memory stays O(E)
         d_eps = increment(k)
@@ -318,45 +406,60 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     histories = {name: PivHistory.from_tensors(name, stages, acc[name],
                                                meta={"elements": int(mask.sum())})
                  for name, mask in regions.items()}
-
     timings["band"] = time.perf_counter() - t
-    if options.average == "median":
-        raw = {}
-        for name, mask in regions.items():
-            raw[name] = np.full(n_st + 1, np.nan)
-            if mask.any():
-                with np.errstate(all="ignore"):
-                    b = beta[:, mask]
-                    ok = np.isfinite(b).any(axis=1)
-                    raw[name][1:][ok] = np.nanmedian(b[ok], axis=1)
-    else:
-        raw = {name: h.beta for name, h in histories.items()}
 
-    cal = calibrate(curve, stages, confining=options.confining, poisson=options.poisson,
-                    fit_fraction=options.fit_fraction, onset_tolerance=options.onset_tolerance,
-                    mu_cv=options.mu_cv, elastic_stages=options.elastic_stages)
+    raw = {name: _region_beta(beta_p, plastic_increment, volumes, mask, options.average)
+           for name, mask in regions.items()}
+    total = {name: _region_beta(beta, increment, volumes, mask, options.average)
+             for name, mask in regions.items()}
+
     critical = n_st if options.critical_stage is None else int(options.critical_stage)
     if not 0 <= critical <= n_st:
         raise DicError(f"analysis: critical_stage must lie in 0..{n_st} (0 = none), found {critical}")
     last_el = cal.last_elastic_stage
-    b_band = _rules(raw["band"], last_el, critical)
-    b_all = _rules(raw["global"], last_el, critical)
-    b_out = _rules(raw["outside"], last_el, 0)
-    peak = cal.peak_stage
-    b_out[stages > peak] = b_out[peak] if peak > 0 else 0.0
+    ratios = plastic_mod.localisation_ratios(eps_s, in_band)
+    split = plastic_mod.localisation_stage(ratios, last_el, options.localisation_ratio)
+    warnings = list(cal.warnings)
+    if split is None:
+        split = n_st + 1
+        warnings.append(f"no stage after the elastic ones localises in the band (ratios "
+                        f"{', '.join(f'{v:.2f}' for v in ratios)}); the PIVs stay homogeneous")
+    with np.errstate(all="ignore"):
+        out_med_p = np.nanmedian(eps_s_p[:, ~in_band], axis=1) if (~in_band).any() else np.zeros(n_st)
+        out_med = np.nanmedian(eps_s[:, ~in_band], axis=1) if (~in_band).any() else np.ones(n_st)
+    flowing = np.zeros(n_st + 1, dtype=bool)
+    flowing[1:] = out_med_p >= options.outside_flow * out_med
+
+    b_all = np.array(raw["global"], float)
+    b_all[stages <= last_el] = 0.0
+    if critical > 0:
+        b_all[stages >= critical] = 0.0
+    b_all[0] = 0.0
+    b_band, b_out = b_all.copy(), b_all.copy()
+    for k in range(split, n_st + 1):
+        b_band[k] = 0.0 if (critical > 0 and k >= critical) else raw["band"][k]
+        b_out[k] = raw["outside"][k] if flowing[k] and np.isfinite(raw["outside"][k]) else b_out[k - 1]
+    flowing[:split] = True
     for name, b in (("band", b_band), ("outside", b_out), ("all", b_all)):
         undefined = [int(s) for s in stages[1:] if not np.isfinite(b[s])]
         if undefined:
-            log.warning("beta_%s undefined (no shearing) at stage(s) %s", name, undefined)
-    b_band[0] = b_out[0] = b_all[0] = 0.0
-    log.info("band: %d of %d elements (threshold %g%s); peak stage %d, beta outside frozen at "
-             "%.4f; mu_cv = %.4f", int(in_band.sum()), ne, options.threshold,
-             f", central {options.central}" if options.central is not None else "", peak,
-             b_out[-1], cal.mu_cv)
-    return DicAnalysis(
+            log.warning("beta_%s undefined (no plastic shearing) at stage(s) %s", name, undefined)
+    low = [int(k) for k in stages if np.isfinite(b_out[k]) and b_out[k] + cal.mu_cv < 0]
+    if low:
+        warnings.append(f"mu outside the band is negative at stage(s) {low}")
+    a = DicAnalysis(
         grid=grid, specimen=specimen, cropping=cropping, stages=stages, elements=kept,
         centres=centres, volumes=volumes, eps_v=eps_v, eps_s=eps_s, beta=beta, gamma=gamma,
-        eps_v_total=eps_v_total, in_band=in_band, histories=histories, curve=curve,
-        calibration=cal, beta_band=b_band, beta_outside=b_out, beta_all=b_all, beta_measured=raw,
-        critical_stage=critical, options=options, sources=[f.source for f in fields],
-        formats=[f.format for f in fields], timings=timings)
+        eps_v_total=eps_v_total, beta_plastic=beta_p, in_band=in_band, band_averaged=averaged,
+        histories=histories, curve=curve, calibration=cal, beta_band=b_band,
+        beta_outside=b_out, beta_all=b_all, beta_measured=raw, beta_total=total,
+        critical_stage=critical, split_stage=int(split), localisation=ratios,
+        outside_flowing=flowing, options=options, sources=[f.source for f in fields],
+        formats=[f.format for f in fields], timings=timings, warnings=warnings)
+    log.info("band: %d of %d elements (threshold %g; beta averaged over %d%s); %s; beta outside "
+             "ends at %.4f; mu_cv = %.4f", int(in_band.sum()), ne, options.threshold,
+             int(averaged.sum()), f", central {options.central}" if options.central is not None
+             else "", a.split_reason(), b_out[-1], cal.mu_cv)
+    for w in warnings[len(cal.warnings):]:
+        log.warning("DIC ANALYSIS WARNING: %s", w)
+    return a

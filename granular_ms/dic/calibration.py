@@ -1,15 +1,24 @@
-"""What the global load curve gives: elastic constants, onset of plasticity, μ_cv, peak stage.
+"""What the global load curve gives: elastic constants, the elastic stages, μ_cv, the peak stage.
 
-- **Linear part** (DESIGN §4): a least-squares line q = a + E·(−ε_a) through the first records
-  with q ≤ ``fit_fraction``·q_max (before q first exceeds that). In a triaxial test at constant
-  confining pressure the initial slope is Young's modulus E; with an assumed Poisson's ratio ν
-  (0.3 for sand), G = E / (2(1 + ν)) and K = 2G(1 + ν)/(3(1 − 2ν)).
-- **Onset of plasticity**: the last record before the curve first falls below the line by more
-  than ``onset_tolerance`` (relative); stages whose record lies at or before it are *elastic*
-  (β = 0 there, the PIVs being plastic variables).
-- **μ_cv** = −q/p at the onset (the paper's 1.5 for Hostun sand at 100 kPa), p from the
-  ``mean_stress`` column or p = −σ_c − q/3 for a triaxial test at confining pressure σ_c.
+The rules (docs/dic-calibration.md has the reasoning and the numbers):
+
+- **Young's modulus** E: least-squares slope of q against −ε_a over the records from stage 0 up
+  to stage 1 (the first DIC increment is taken as elastic). A curve known only at the scans
+  gives the secant of stage 1. With an assumed Poisson's ratio ν (0.3 for sand),
+  G = E / (2(1 + ν)) and K = 2G(1 + ν)/(3(1 − 2ν)).
+- **Elastic stages**: per increment k (stage k−1 → k) the *plastic fraction*
+  f_k = 1 − (Δq_k / E) / |Δε_a,k|, the share of the axial strain increment the elastic line does
+  not explain (0 for an elastic increment, ~1 for plastic flow on a flat curve, > 1 when q
+  falls). Stages 1..n are elastic when f_k < ``plastic_fraction`` (0.5) for every k ≤ n and
+  f_{n+1} ≥ it. Sand's hardening modulus is a small fraction of E, so f jumps from a few
+  per cent to well above one half at the onset: a smooth pre-peak bending of a few per cent,
+  or a sample that moves a little, does not move the decision. The margin, min |f_k − 0.5|
+  over the stages it rests on, is reported, with a warning when it is below 0.15.
+- **μ_cv** = −q/p at the end of the elastic stages (the paper's rule, 1.5 for Hostun sand at
+  100 kPa), p from the ``mean_stress`` column or p = −σ_c − q/3 at confining pressure σ_c.
 - **Peak stage**: the DIC stage with the largest q.
+- **Plausibility**: a warning when μ_cv is below ``MU_CV_PEAK_RATIO`` of the peak's −q/p (sand's
+  peak friction exceeds its critical-state friction by tens of per cent, not by a factor of two).
 
 Sign convention: tension positive, so ε_a < 0 and p < 0 in compression; q ≥ 0; Pa.
 """
@@ -17,7 +26,7 @@ Sign convention: tension positive, so ε_a < 0 and p < 0 in compression; q ≥ 0
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -27,10 +36,21 @@ from granular_ms.pivs import ElasticConstants
 
 log = logging.getLogger(__name__)
 
+#: Default threshold on the plastic fraction of a stage's axial strain increment.
+PLASTIC_FRACTION = 0.5
+#: A decision closer than this to the threshold is reported as uncertain.
+MARGIN_WARNING = 0.15
+#: μ_cv below this fraction of the peak's −q/p is implausible for sand.
+MU_CV_PEAK_RATIO = 0.6
+
 
 @dataclass(frozen=True)
 class CurveCalibration:
-    """Results of :func:`calibrate` (SI units, tension positive)."""
+    """Results of :func:`calibrate` (SI units, tension positive).
+
+    ``plastic_fraction`` holds f_k for the stages 1..N (index k − 1); ``reason`` says in words
+    which stage ended the elastic range and why; ``warnings`` lists implausible outcomes.
+    """
 
     young_modulus: float
     shear_modulus: float
@@ -44,8 +64,15 @@ class CurveCalibration:
     mu_cv: float
     mu_cv_source: str
     last_elastic_stage: int
+    elastic_source: str
     peak_stage: int
     peak_q: float
+    peak_mu: float
+    plastic_fraction: tuple
+    threshold: float
+    margin: float | None
+    reason: str
+    warnings: tuple = field(default_factory=tuple)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -61,9 +88,30 @@ def _p_of(curve: LoadCurve, row: int, confining: float | None) -> float:
     return -float(confining) - float(curve.q[row]) / 3.0
 
 
+def young_modulus(curve: LoadCurve, first_stage_row: int) -> tuple[float, int]:
+    """E (Pa) from the records up to stage 1's, and how many records it used."""
+    ea, q = curve.axial_strain[:first_stage_row + 1], curve.q[:first_stage_row + 1]
+    if ea.size < 2 or np.ptp(ea) == 0:
+        raise DicError(f"{curve.source}: no axial strain between stage 0 and stage 1; the elastic "
+                       "modulus cannot be measured")
+    slope = float(np.polyfit(-ea, q, 1)[0])
+    if not slope > 0:
+        raise DicError(f"{curve.source}: the slope of q against -axial_strain up to stage 1 is "
+                       f"{slope:.4g} Pa <= 0; axial_strain must be tension positive (negative "
+                       "in compression) and q >= 0")
+    return slope, int(ea.size)
+
+
+def plastic_fractions(ea: np.ndarray, q: np.ndarray, young: float) -> np.ndarray:
+    """f_k = 1 − (Δq_k/E)/|Δε_a,k| of the increments between consecutive stage values."""
+    d_ea = np.abs(np.diff(ea))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(d_ea > 0, 1.0 - np.diff(q) / young / d_ea, np.nan)
+
+
 def calibrate(curve: LoadCurve, stages, *, confining: float | None = None, poisson: float = 0.3,
-              fit_fraction: float = 0.3, onset_tolerance: float = 0.02,
-              mu_cv: float | None = None, elastic_stages: int | None = None) -> CurveCalibration:
+              plastic_fraction: float = PLASTIC_FRACTION, mu_cv: float | None = None,
+              elastic_stages: int | None = None) -> CurveCalibration:
     """Calibrate from the load curve; ``stages`` are the DIC stages 0..N it must cover.
 
     ``mu_cv`` or ``elastic_stages`` (the number of elastic stages after stage 0) override the
@@ -73,55 +121,73 @@ def calibrate(curve: LoadCurve, stages, *, confining: float | None = None, poiss
     missing = [s for s in stages if s not in set(curve.stages.tolist())]
     if missing:
         raise DicError(f"{curve.source}: no record for DIC stage(s) {missing} (column 'stage')")
-    if not 0 < fit_fraction < 1:
-        raise DicError(f"calibration: fit_fraction must lie in (0, 1), found {fit_fraction}")
-    ea, q = curve.axial_strain, curve.q
-    q_max = float(q.max())
-    if q_max <= 0:
+    if len(stages) < 2:
+        raise DicError(f"{curve.source}: need stages 0 and at least 1")
+    if not 0 < plastic_fraction < 1:
+        raise DicError(f"calibration: plastic_fraction must lie in (0, 1), found {plastic_fraction}")
+    if float(curve.q.max()) <= 0:
         raise DicError(f"{curve.source}: the deviator stress is zero throughout")
-    above = np.flatnonzero(q > fit_fraction * q_max)
-    end = int(above[0]) if above.size else len(q)
-    if end < 2 or np.ptp(ea[:end]) == 0:
-        raise DicError(f"{curve.source}: fewer than 2 records with q <= {fit_fraction:g} q_max "
-                       f"= {fit_fraction * q_max:.4g} Pa before q first exceeds it; the linear "
-                       "part cannot be fitted (raise fit_fraction or log the curve more densely)")
-    slope, intercept = np.polyfit(-ea[:end], q[:end], 1)
-    if not slope > 0:
-        raise DicError(f"{curve.source}: the initial slope of q against -axial_strain is "
-                       f"{slope:.4g} Pa <= 0; axial_strain must be tension positive (negative "
-                       "in compression) and q >= 0")
-    young = float(slope)
+    rows = [curve.row_of(s) for s in stages]
+    ea_s, q_s = curve.axial_strain[rows], curve.q[rows]
+    young, fit_records = young_modulus(curve, rows[1])
     elastic = ElasticConstants.from_shear(young / (2.0 * (1.0 + poisson)), poisson)
-    q_lin = intercept + young * (-ea)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        deviation = np.where(q_lin > 0, (q_lin - q) / q_lin, 0.0)
-    after = np.flatnonzero((np.arange(len(q)) >= end) & (deviation > onset_tolerance))
-    if after.size == 0:
-        raise DicError(f"{curve.source}: the curve never leaves its linear part by more than "
-                       f"{onset_tolerance:.0%}; no onset of plasticity found")
-    onset = int(after[0]) - 1
-    onset_p = _p_of(curve, onset, confining)
-    found_mu_cv = -float(q[onset]) / onset_p
-    rows = {s: curve.row_of(s) for s in stages}
-    if elastic_stages is None:
-        elastic_list = [s for s in stages if s > 0 and rows[s] <= onset]
-        last_elastic = max(elastic_list) if elastic_list else 0
-    else:
-        if not 0 <= int(elastic_stages) <= max(stages):
-            raise DicError(f"calibration: elastic_stages must lie in 0..{max(stages)}, found "
-                           f"{elastic_stages}")
+    f = plastic_fractions(ea_s, q_s, young)
+    n = len(stages) - 1
+    peak_stage = max(stages, key=lambda s: (q_s[s], -s))
+    plastic = [k for k in range(1, n + 1) if not f[k - 1] < plastic_fraction]
+    if elastic_stages is not None:
+        if not 0 <= int(elastic_stages) <= n:
+            raise DicError(f"calibration: elastic_stages must lie in 0..{n}, found {elastic_stages}")
         last_elastic = int(elastic_stages)
-    peak_stage = max(stages, key=lambda s: (q[rows[s]], -s))
+        source = "given"
+        reason = f"stages 1..{last_elastic} elastic as given"
+        margin = None
+    else:
+        if not plastic:
+            raise DicError(f"{curve.source}: every stage increment stays on the elastic line "
+                           f"(plastic fraction < {plastic_fraction:g}); no onset of plasticity "
+                           "found (give elastic_stages / --elastic-stages)")
+        last_elastic = plastic[0] - 1
+        source = "plastic fraction of the load curve"
+        used = f[:last_elastic + 1]
+        margin = float(np.min(np.abs(used - plastic_fraction)))
+        reason = (f"stage {last_elastic} is the last elastic stage: the increments to stages "
+                  f"1..{last_elastic} have plastic fractions "
+                  f"{', '.join(f'{v:.3f}' for v in f[:last_elastic]) or '-'} < {plastic_fraction:g} "
+                  f"and the increment to stage {last_elastic + 1} has {f[last_elastic]:.3f} "
+                  f"(f = 1 - (dq/E)/|d eps_a|, E = {young:.4g} Pa from stage 1)")
+    row = rows[last_elastic]
+    onset_p = _p_of(curve, row, confining)
+    found_mu_cv = -float(q_s[last_elastic]) / onset_p if last_elastic > 0 else float("nan")
+    if mu_cv is None and not np.isfinite(found_mu_cv):
+        raise DicError(f"{curve.source}: no elastic stage, so mu_cv = -q/p at their end is "
+                       "undefined; give mu_cv / --mu-cv")
+    peak_mu = -float(q_s[peak_stage]) / _p_of(curve, rows[peak_stage], confining)
+    result_mu = float(mu_cv) if mu_cv is not None else found_mu_cv
+    warnings = []
+    if margin is not None and margin < MARGIN_WARNING:
+        warnings.append(f"the elastic stages are uncertain: a plastic fraction lies within "
+                        f"{margin:.3f} of the threshold {plastic_fraction:g} ({reason})")
+    if result_mu < MU_CV_PEAK_RATIO * peak_mu:
+        warnings.append(f"implausible mu_cv = {result_mu:.3f}: below {MU_CV_PEAK_RATIO:g} of the "
+                        f"peak's -q/p = {peak_mu:.3f} (stage {peak_stage}); check the elastic "
+                        "stages or give mu_cv")
+    if last_elastic >= peak_stage:
+        warnings.append(f"the elastic stages reach the peak stage {peak_stage}: no hardening "
+                        "stage is left")
     result = CurveCalibration(
         young_modulus=young, shear_modulus=elastic.shear, bulk_modulus=elastic.bulk,
-        poisson=float(poisson), fit_records=end, onset_record=int(curve.lines[onset]),
-        onset_axial_strain=float(ea[onset]), onset_q=float(q[onset]), onset_p=onset_p,
-        mu_cv=float(mu_cv) if mu_cv is not None else found_mu_cv,
-        mu_cv_source="given" if mu_cv is not None else "-q/p at the onset of plasticity",
-        last_elastic_stage=last_elastic, peak_stage=int(peak_stage),
-        peak_q=float(q[rows[peak_stage]]))
-    log.info("load curve: E = %.4g Pa from %d records, G = %.4g Pa (nu = %g); onset at line %d "
-             "(eps_a = %.4g, q = %.4g Pa), mu_cv = %.4f; elastic stages 1..%d; peak stage %d",
-             young, end, elastic.shear, poisson, result.onset_record, result.onset_axial_strain,
-             result.onset_q, result.mu_cv, last_elastic, peak_stage)
+        poisson=float(poisson), fit_records=fit_records, onset_record=int(curve.lines[row]),
+        onset_axial_strain=float(ea_s[last_elastic]), onset_q=float(q_s[last_elastic]),
+        onset_p=onset_p, mu_cv=result_mu,
+        mu_cv_source="given" if mu_cv is not None else "-q/p at the end of the elastic stages",
+        last_elastic_stage=last_elastic, elastic_source=source, peak_stage=int(peak_stage),
+        peak_q=float(q_s[peak_stage]), peak_mu=peak_mu,
+        plastic_fraction=tuple(float(v) for v in f), threshold=float(plastic_fraction),
+        margin=margin, reason=reason, warnings=tuple(warnings))
+    log.info("load curve: E = %.4g Pa from %d records, G = %.4g Pa (nu = %g); %s; mu_cv = %.4f "
+             "(%s); peak stage %d (-q/p = %.4f)", young, fit_records, elastic.shear, poisson,
+             reason, result.mu_cv, result.mu_cv_source, peak_stage, peak_mu)
+    for w in warnings:
+        log.warning("CALIBRATION WARNING: %s", w)
     return result

@@ -10,19 +10,27 @@ The manufactured test (tension positive, z axial, SI units):
    confining pressure, Young's modulus E and Poisson's ratio ν: Δε_a = −ε_y/n per stage up to
    ε_y = q_y/E, Δε_r = −ν Δε_a; q = E |ε_a|. q_y is the deviator at which −q/p = μ_cv.
 2. **homogeneous plastic stages** (``hardening_stages``): Δε_a = ``hardening_increment`` per
-   stage, the radial strain chosen so that Δε_v/Δε_s = β(γ) exactly (γ the accumulated Δε_s at
-   mid-increment), the prescribed dilatancy curve; the last one is the peak stage.
-3. **localised stages** (``band_stages``): all further deformation in a planar band of
+   stage; q at the end of the stage is the homogeneous flow stress of μ = μ_cv + β,
+   q = 3μσ_c/(3 − μ), with β = β(γ) the prescribed dilatancy curve at mid-increment (γ the
+   accumulated Δε_s); the increment is the elastic strain of the stress increment Δq plus a
+   plastic strain Δλ (3s/(2q) + β δ/3) of exactly that β (the model's flow rule); the last
+   one is the peak stage.
+3. **localised stages** (``band_stages``): all further plastic deformation in a planar band of
    thickness t, normal n (dip ``band_dip`` of the plane from horizontal, dip direction
    ``band_azimuth`` from x), through the specimen centre. The block above slides by
    J = Δg m + Δn n (m the down-dip direction in the plane), the block below stays, and the
-   displacement varies linearly across the band, so the band strain is uniform with
+   displacement varies linearly across the band, so the band's plastic strain is uniform with
    Δε_s = ``band_increment`` and Δε_v/Δε_s = β(γ_band); the last stage is at critical state
-   (β = 0, isochoric shearing).
+   (β = 0, isochoric shearing). The whole specimen also takes the elastic strain of the
+   stress increment: the blocks unload elastically as q falls.
 
-The load curve follows stress–dilatancy, μ = −q/p = μ_cv + β (2.16), at constant confining
-pressure (p = −σ_c − q/3, so q = 3μσ_c/(3 − μ)), with ``records_per_stage`` records per stage
-interval (linear in the elastic part, monotone cubic after the onset).
+The load q after a localised stage is, with ``band_load="slab"`` (default), the q at which the
+band flows (:func:`granular_ms.dic.slab.slab_q`: limit analysis of a weak slab of μ = μ_cv + β
+and dilatancy β at the band's dip, the blocks rigid), which is what a Drucker–Prager model with
+these PIVs can carry; ``band_load="homogeneous"`` takes the homogeneous flow stress of the
+band's μ instead, which such a band cannot soften down to (docs/dic-calibration.md). Records
+between the stages: ``records_per_stage`` per stage interval (linear in the elastic part,
+monotone cubic after the onset).
 
 The DIC grid is a regular grid of nodes ``spacing`` voxels apart over an image wider than the
 specimen. Nodes outside the specimen have returnStatus −5 (outside the mask); ``bad_nodes``
@@ -45,11 +53,16 @@ import numpy as np
 from granular_ms.atomic import atomic_write
 from granular_ms.dic.dataset import DESCRIPTION, LOAD_CURVE, STAGE_PREFIX
 from granular_ms.dic.errors import DicError
+from granular_ms.dic import plastic as plastic_mod
+from granular_ms.dic import slab
 from granular_ms.dic.readers import loadcurve
+from granular_ms.tensors import deviatoric_strain
 
 log = logging.getLogger(__name__)
 
 TRUTH = "truth.json"
+#: How the load of a localised stage is made: the band's slab limit or the homogeneous q.
+BAND_LOADS = ("slab", "homogeneous")
 #: Header of a current spam-ldic TSV, as spam writes it.
 SPAM_LDIC_HEADER = ("NodeNumber", "Zpos", "Ypos", "Xpos", "Fzz", "Fzy", "Fzx", "Zdisp", "Fyz",
                     "Fyy", "Fyx", "Ydisp", "Fxz", "Fxy", "Fxx", "Xdisp", "pixelSearchCC",
@@ -73,15 +86,18 @@ class Spec:
     hardening_increment: float = -0.01    # Δε_a per homogeneous plastic stage
     band_stages: int = 5
     band_increment: float = 0.05          # Δε_s in the band per localised stage
-    band_dip: float = 60.0                # degrees, plane from horizontal
+    band_dip: float = 62.0                # degrees, plane from horizontal
     band_azimuth: float = 0.0             # degrees, dip direction from x
     band_thickness: float = 0.003
-    beta_gamma: tuple = (0.0, 0.03, 0.08, 0.16, 0.26)
-    beta_values: tuple = (0.0, 0.5, 0.35, 0.12, 0.0)
+    # β rises to its peak, then falls to below 0.1 as the band forms: a band at 62° with
+    # μ_cv = 1.2 flows below the peak q only for β below about 0.1 (granular_ms.dic.slab)
+    beta_gamma: tuple = (0.0, 0.03, 0.045, 0.06, 0.11, 0.16, 0.26)
+    beta_values: tuple = (0.0, 0.5, 0.15, 0.09, 0.05, 0.02, 0.0)
     noise: float = 0.02                   # voxels, per component and file
     bad_nodes: int = 12
     spurious: float = 2.0                 # voxels, amplitude of the boundary garbage
     records_per_stage: int = 10
+    band_load: str = "slab"
     displacements: str = "incremental"
     seed: int = 0
 
@@ -105,6 +121,7 @@ class Spec:
             (self.noise >= 0 and self.bad_nodes >= 0 and self.spurious >= 0, "noise, bad_nodes, spurious must be >= 0"),
             (self.records_per_stage >= 1, "records_per_stage must be >= 1"),
             (self.displacements in ("incremental", "total"), "displacements must be 'incremental' or 'total'"),
+            (self.band_load in BAND_LOADS, f"band_load must be one of {BAND_LOADS}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -116,27 +133,50 @@ class Spec:
 
     def q_of_mu(self, mu: float) -> float:
         """Deviator at friction μ in a triaxial test at confining σ_c: 3μσ_c/(3 − μ)."""
-        return 3.0 * mu * self.confining / (3.0 - mu)
+        return float(slab.homogeneous_q(mu, self.confining))
+
+    @property
+    def shear(self) -> float:
+        """G = E/(2(1 + ν)), Pa."""
+        return self.young / (2.0 * (1.0 + self.poisson))
+
+    @property
+    def bulk(self) -> float:
+        """K = E/(3(1 − 2ν)), Pa."""
+        return self.young / (3.0 * (1.0 - 2.0 * self.poisson))
 
 
 @dataclass
 class _Stage:
     kind: str
-    strain: np.ndarray | None = None      # homogeneous increment (3, 3)
+    strain: np.ndarray | None = None      # homogeneous increment (3, 3), elastic part included
     jump: np.ndarray | None = None        # band: displacement of the upper block (3,)
-    beta: float = 0.0                     # PIV truth
-    beta_kinematic: float = 0.0           # Δε_v/Δε_s of the increment
+    beta: float = 0.0                     # PIV truth (plastic dilatancy)
+    beta_kinematic: float = 0.0           # Δε_v/Δε_s of the total increment (band: of the band)
     d_gamma: float = 0.0
     gamma: float = 0.0                    # accumulated γ of the band material at the end
     d_axial: float = 0.0
     q: float = 0.0
+    q_homogeneous: float = 0.0            # homogeneous flow stress of μ_cv + β
+    q_slab: float = float("inf")          # slab limit of the band (localised stages)
 
 
-def _homogeneous(a: float, beta: float) -> tuple[np.ndarray, float]:
-    """Triaxial increment diag(r, r, a) with Δε_v/Δε_s = β; returns it and its Δε_s."""
-    d = -3.0 * a / (2.0 - 2.0 * beta / 3.0)
-    r = a + d
-    return np.diag([r, r, a]), 2.0 * d / 3.0
+#: Direction 3s/(2q) of triaxial compression (tension positive, z axial).
+_COMPRESSION = np.diag([0.5, 0.5, -1.0])
+
+
+def _hardening(spec: Spec, a: float, beta: float, q_from: float) -> tuple[np.ndarray, float, float]:
+    """Homogeneous plastic increment of axial strain ``a`` at dilatancy β: (Δε, Δε_s, q)."""
+    q = spec.q_of_mu(spec.mu_cv + beta)
+    dq = q - q_from
+    elastic = plastic_mod.elastic_increment(dq, -dq / 3.0, spec.shear, spec.bulk)
+    d_lambda = (a - elastic[2, 2]) / (beta / 3.0 - 1.0)
+    if not d_lambda > 0:
+        raise DicError(f"synthesize: a homogeneous plastic stage of axial strain {a:g} is too "
+                       f"small for the stress increment {dq:.4g} Pa (elastic axial strain "
+                       f"{elastic[2, 2]:.4g}); raise |hardening_increment|")
+    inc = elastic + d_lambda * (_COMPRESSION + beta / 3.0 * np.eye(3))
+    return inc, float(deviatoric_strain(inc)), q
 
 
 def plan(spec: Spec) -> tuple[list[_Stage], dict]:
@@ -149,49 +189,63 @@ def plan(spec: Spec) -> tuple[list[_Stage], dict]:
     eps_y = q_y / spec.young
     gamma = 0.0
     nu = spec.poisson
+    ea = 0.0
     for _ in range(spec.elastic_stages):
         a = -eps_y / spec.elastic_stages
         inc = np.diag([-nu * a, -nu * a, a])
         dg = 2.0 / 3.0 * (1 + nu) * abs(a)
         gamma += dg
+        ea += a
         stages.append(_Stage("elastic", strain=inc, beta=0.0,
                              beta_kinematic=float(np.trace(inc)) / dg, d_gamma=dg, gamma=gamma,
-                             d_axial=a))
+                             d_axial=a, q=spec.young * abs(ea), q_homogeneous=spec.young * abs(ea)))
+    q_prev = stages[-1].q
     for _ in range(spec.hardening_stages):
         a = spec.hardening_increment
         beta = spec.beta(gamma)
-        for _ in range(20):  # β at mid-increment: a fixed point, converged to round-off
-            inc, dg = _homogeneous(a, beta)
+        for _ in range(50):  # β at mid-increment: a fixed point, converged to round-off
+            inc, dg, q = _hardening(spec, a, beta, q_prev)
             beta_new = spec.beta(gamma + 0.5 * dg)
             if abs(beta_new - beta) < 1e-14:
                 break
             beta = beta_new
-        inc, dg = _homogeneous(a, beta)
+        inc, dg, q = _hardening(spec, a, beta, q_prev)
         gamma += dg
-        stages.append(_Stage("homogeneous", strain=inc, beta=beta, beta_kinematic=beta,
-                             d_gamma=dg, gamma=gamma, d_axial=a))
+        stages.append(_Stage("homogeneous", strain=inc, beta=beta,
+                             beta_kinematic=float(np.trace(inc)) / dg, d_gamma=dg, gamma=gamma,
+                             d_axial=a, q=q, q_homogeneous=q))
+        q_prev = q
     t = spec.band_thickness
     for k in range(spec.band_stages):
         des = spec.band_increment
         critical = k == spec.band_stages - 1
         beta = 0.0 if critical else spec.beta(gamma + 0.5 * des)
+        q_hom = float(spec.q_of_mu(spec.mu_cv + beta))
+        q_slab = float(slab.slab_q(spec.mu_cv + beta, beta, spec.band_dip, spec.confining))
+        q = q_slab if spec.band_load == "slab" else q_hom
+        dq = q - q_prev
+        elastic = plastic_mod.elastic_increment(dq, -dq / 3.0, spec.shear, spec.bulk)
         dn = beta * des * t
         dg = t * des * np.sqrt(3.0 * (1.0 - 4.0 * beta**2 / 9.0))
         jump = dg * down_dip + dn * normal
-        gamma += des
-        stages.append(_Stage("critical" if critical else "band", jump=jump, beta=beta,
-                             beta_kinematic=beta, d_gamma=des, gamma=gamma,
-                             d_axial=float(jump[2]) / spec.height))
-    # load curve values at the stages: elastic line, then stress-dilatancy
-    for i, st in enumerate(stages):
-        ea = sum(s.d_axial for s in stages[:i + 1])
-        st.q = spec.young * abs(ea) if st.kind == "elastic" else spec.q_of_mu(spec.mu_cv + st.beta)
+        band_inc = elastic + 0.5 * (np.outer(jump, normal) + np.outer(normal, jump)) / t
+        d_gamma = float(deviatoric_strain(band_inc))
+        gamma += d_gamma
+        stages.append(_Stage("critical" if critical else "band", strain=elastic, jump=jump,
+                             beta=beta, beta_kinematic=float(np.trace(band_inc)) / d_gamma,
+                             d_gamma=d_gamma, gamma=gamma,
+                             d_axial=float(jump[2]) / spec.height + float(elastic[2, 2]), q=q,
+                             q_homogeneous=q_hom, q_slab=q_slab))
+        q_prev = q
     peak = spec.elastic_stages + spec.hardening_stages
     qs = [s.q for s in stages]
     if int(np.argmax(qs)) + 1 != peak:
-        raise DicError(f"synthesize: with this beta curve the largest q is at stage "
-                       f"{int(np.argmax(qs)) + 1}, not at the last homogeneous stage {peak}; the "
-                       "band forms at the peak, so beta must fall after it")
+        k = int(np.argmax(qs)) + 1
+        raise DicError(f"synthesize: with this beta curve the largest q is at stage {k} "
+                       f"({qs[k - 1]:.4g} Pa, beta {stages[k - 1].beta:.3g}), not at the last "
+                       f"homogeneous stage {peak} ({qs[peak - 1]:.4g} Pa); a band at a dip of "
+                       f"{spec.band_dip:g} degrees flows only below the peak when its beta is "
+                       "small enough (see granular_ms.dic.slab), so beta must fall after the peak")
     geometry = {"normal": normal, "down_dip": down_dip, "thickness": t}
     return stages, geometry
 
@@ -206,12 +260,13 @@ class _Field:
 
     def increment(self, k: int, x: np.ndarray) -> np.ndarray:
         st = self.stages[k - 1]
-        if st.strain is not None:
-            return (x - self.base) @ st.strain.T
+        du = (x - self.base) @ st.strain.T
+        if st.jump is None:
+            return du
         t = self.geometry["thickness"]
         xi = (x - self.centre) @ self.geometry["normal"]
         ramp = np.clip((xi + 0.5 * t) / t, 0.0, 1.0)
-        return ramp[:, None] * st.jump[None, :]
+        return du + ramp[:, None] * st.jump[None, :]
 
     def gradient(self, k: int, x: np.ndarray) -> np.ndarray:
         """∂(Δu)_i/∂x_j by central differences, ``(n, 3, 3)``."""
@@ -359,7 +414,9 @@ def synthesize(out_dir: str | Path, spec: Spec = Spec(), *, overwrite: bool = Fa
                     "axial_strain": 0.0, "q": 0.0}]
                   + [{"stage": k, "kind": st.kind, "beta": st.beta,
                       "beta_kinematic": st.beta_kinematic, "d_gamma": st.d_gamma,
-                      "gamma": st.gamma, "axial_strain": float(ea_st[k]), "q": float(st.q)}
+                      "gamma": st.gamma, "axial_strain": float(ea_st[k]), "q": float(st.q),
+                      "q_homogeneous": float(st.q_homogeneous),
+                      "q_slab": float(st.q_slab) if np.isfinite(st.q_slab) else None}
                      for k, st in enumerate(stages, start=1)],
         "nodes": {"total": int(n), "outside": int((~inside).sum()), "bad_inside": int(bad.size),
                   "spurious": int(spurious.sum()), "grid": [n_xy, n_xy, n_z]},

@@ -3,14 +3,15 @@
 The field answers from what ``granular-ms dic analyse`` found (or a
 :class:`~granular_ms.dic.analysis.DicAnalysis` in memory):
 
-- the DIC stage of a query is the one whose increment holds the driving γ (by default the
-  global accumulated deviatoric strain of the FE sample, matched with the DIC
-  ``eps_s_global`` of ``band_beta.csv``): γ in (γ_{k−1}, γ_k] gives stage k, held at the ends;
-- up to the peak stage the response is homogeneous: β = ``beta_all`` (the β of all kept DIC
-  elements, 0 in the elastic stages);
-- after the peak stage it splits by location: a point whose nearest DIC element centre lies in
-  the band gets ``beta_band``, any other point ``beta_outside`` (frozen at its peak-stage
-  value);
+- the driving γ (by default the global accumulated deviatoric strain of the FE sample, matched
+  with the DIC ``eps_s_global`` of ``band_beta.csv``) is looked up on **continuous** β(γ)
+  curves, piecewise linear through β = 0 at the ends of the elastic stages and through each
+  plastic stage's β at its increment's mid-point (γ_{k−1} + γ_k)/2 (the increment's β is its
+  mean rate), held beyond the last knot: μ and β change with every load step, not per stage;
+- a point whose nearest DIC element centre is a band element (of the whole specimen) follows
+  the band curve ``beta_band``, any other point ``beta_outside``; both equal ``beta_all`` (the
+  homogeneous response) before the localisation stage ``split_stage``, so the split is
+  continuous too;
 - μ = β + μ_cv (Eq. 2.16).
 
 The FE mesh may be the DIC brick mesh or a gmsh cylinder: points are matched by location.
@@ -60,7 +61,10 @@ class DicField:
         gamma: ``(N + 1,)`` γ at stages 0..N (global ε_s of the DIC), increasing.
         beta_all, beta_band, beta_outside: ``(N + 1,)`` β per stage (after the analysis rules).
         mu_cv: μ_cv of μ = β + μ_cv.
-        peak_stage: last stage of the homogeneous response.
+        peak_stage: the stage of the largest q (kept for the record).
+        last_elastic: the last elastic stage (β = 0 up to γ at its end).
+        split_stage: the localisation stage (default ``peak_stage + 1``): before it band and
+            outside follow ``beta_all``.
     """
 
     centres: np.ndarray
@@ -73,6 +77,8 @@ class DicField:
     peak_stage: int
     drive: Drive = "global"
     source: str = field(default="in memory", compare=False)
+    last_elastic: int = 0
+    split_stage: int | None = None
 
     def __post_init__(self):
         from scipy.spatial import cKDTree
@@ -99,9 +105,20 @@ class DicField:
             raise ValueError(f"{name}: peak_stage must lie in 0..{gamma.size - 1}")
         if self.drive not in ("global", "local"):
             raise ValueError(f"{name}: drive must be 'global' or 'local', found {self.drive!r}")
+        n = gamma.size - 1
+        if not 0 <= int(self.last_elastic) <= n:
+            raise ValueError(f"{name}: last_elastic must lie in 0..{n}")
+        split = int(self.peak_stage) + 1 if self.split_stage is None else int(self.split_stage)
+        if not 1 <= split <= n + 1:
+            raise ValueError(f"{name}: split_stage must lie in 1..{n + 1}, found {split}")
+        stages = np.arange(n + 1)
+        for key in ("beta_band", "beta_outside"):  # homogeneous before the localisation stage
+            curves[key] = np.where(stages < split, curves["beta_all"], curves[key])
         for key, value in (("centres", centres), ("in_band", in_band), ("gamma", gamma), *curves.items()):
             object.__setattr__(self, key, value)
+        object.__setattr__(self, "split_stage", split)
         object.__setattr__(self, "_tree", cKDTree(centres))
+        object.__setattr__(self, "_knots", self._knot_gamma())
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -109,7 +126,9 @@ class DicField:
         """From a :class:`~granular_ms.dic.analysis.DicAnalysis` in memory."""
         centres = a.specimen.to_local(a.centres) if _frame(frame) == "specimen" else a.centres
         return cls(centres, a.in_band, a.eps_s_global, a.beta_all, a.beta_band, a.beta_outside,
-                   float(a.mu_cv), int(a.peak_stage), drive=drive, source="analysis in memory")
+                   float(a.mu_cv), int(a.peak_stage), drive=drive, source="analysis in memory",
+                   last_elastic=int(a.calibration.last_elastic_stage),
+                   split_stage=int(a.split_stage))
 
     @classmethod
     def from_directory(cls, path: str | Path, frame: str = "specimen",
@@ -144,9 +163,26 @@ class DicField:
             centres = Specimen.from_dict(cal["specimen"]).to_local(centres)
         return cls(centres, elements["in_band"] > 0.5, band["eps_s_global"][order],
                    band["beta_all"][order], band["beta_band"][order], band["beta_outside"][order],
-                   float(cal["mu_cv"]), int(cal["peak_stage"]), drive=drive, source=str(path))
+                   float(cal["mu_cv"]), int(cal["peak_stage"]), drive=drive, source=str(path),
+                   last_elastic=int(cal.get("last_elastic_stage", 0)),
+                   split_stage=cal.get("split_stage"))
 
     # -- the PIV field ----------------------------------------------------------------------
+    def _knot_gamma(self) -> np.ndarray:
+        """γ of the curve knots, one per stage 0..N (module docstring)."""
+        g = self.gamma
+        knots = np.concatenate([[g[0]], 0.5 * (g[:-1] + g[1:])])
+        knots[: self.last_elastic + 1] = g[: self.last_elastic + 1]
+        return knots
+
+    def curve(self, name: str, gamma: np.ndarray) -> np.ndarray:
+        """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``."""
+        values = getattr(self, name).copy()
+        values[: self.last_elastic + 1] = 0.0
+        # knots must increase: drop a stage whose increment has no shear at all
+        keep = np.concatenate([[True], np.diff(self._knots) > 0])
+        return np.interp(np.asarray(gamma, float), self._knots[keep], values[keep])
+
     def stage_of(self, gamma: np.ndarray) -> np.ndarray:
         """DIC stage whose increment (γ_{k−1}, γ_k] holds ``gamma`` (clipped to 1..N)."""
         n = self.gamma.size - 1
@@ -158,12 +194,9 @@ class DicField:
         return self.in_band[idx]
 
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
-        k = self.stage_of(driving_gamma(self, query))
-        split = k > self.peak_stage
-        beta = self.beta_all[k].copy()
-        if np.any(split):
-            band = self.band_of(query.points[split])
-            beta[split] = np.where(band, self.beta_band[k[split]], self.beta_outside[k[split]])
+        g = driving_gamma(self, query)
+        band = self.band_of(query.points)
+        beta = np.where(band, self.curve("beta_band", g), self.curve("beta_outside", g))
         return beta + self.mu_cv, beta
 
 

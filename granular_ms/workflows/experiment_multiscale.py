@@ -49,6 +49,12 @@ from granular_ms.workflows.parallel import on_root
 log = logging.getLogger(__name__)
 
 
+#: The FE meshes: the gmsh cylinder, or bricks on the DIC element centroids (the paper's Fig. 9).
+MESHES = ("cylinder", "dic-bricks")
+#: A model q below this fraction of the measured one at a stage is flagged.
+LOW_Q_FRACTION = 0.5
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """Settings of the experiment multiscale demo (SI units).
@@ -63,6 +69,13 @@ class ExperimentConfig:
     seed: int = 0
     threshold: float = 0.15
     poisson: float = 0.3
+    central: float | None = None
+    elastic_stages: int | None = None
+    mu_cv: float | None = None
+    voxel_size: float | None = None
+    displacements: str | None = None
+    confining: float | None = None
+    mesh: str = "cylinder"
     mesh_size: float = 0.002
     cell: str = "tetrahedron"
     steps_per_stage: int = 4
@@ -70,6 +83,8 @@ class ExperimentConfig:
     linear_solver: str = "mumps"
 
     def __post_init__(self):
+        if self.mesh not in MESHES:
+            raise ValueError(f"experiment multiscale: mesh must be one of {MESHES}, found {self.mesh!r}")
         if int(self.steps_per_stage) < 1:
             raise ValueError(f"experiment multiscale: steps_per_stage must be >= 1, found {self.steps_per_stage}")
         if not self.threshold > 0:
@@ -86,17 +101,22 @@ def hostun_spec(spacing: int = 50, seed: int = 0):
 
     11 mm × 22 mm at 100 kPa; G = 2.6 MPa (E = 6.76 MPa, ν = 0.3) and μ_cv = 1.5, so the
     response is elastic up to q = 300 kPa at an axial strain of 0.044 (2 stages); 2 homogeneous
-    plastic stages of 0.025 axial strain bring the peak (μ = 1.5 + β ≈ 1.83, q ≈ 470 kPa) near
-    0.1; then 4 stages of a 3 mm band dipping 60°, the last at critical state (β = 0). β(γ)
-    rises from 0 at the onset to 0.33 at γ = 0.08 and falls to 0 at γ = 0.3.
+    plastic stages of 0.025 axial strain bring the peak (β ≈ 0.32, μ ≈ 1.82, q ≈ 464 kPa) near
+    0.094; then 4 stages of a 3 mm band dipping 65°, the last at critical state (β = 0). The
+    load after the peak is the band's slab limit (:mod:`granular_ms.dic.slab`), 451 kPa down to
+    379 kPa at critical state: a Drucker–Prager band with μ_cv = 1.5 cannot carry less at any
+    dip (the homogeneous flow stress of μ_cv, 300 kPa, is out of its reach), and 65° is the dip
+    where it softens most. Its β falls from 0.33 to 0.07 as the band forms (the band flows below
+    the peak only for β below about 0.08 at this dip) and to 0 at critical state.
     """
     from granular_ms.dic.synthesize import Spec
 
     return Spec(diameter=0.011, height=0.022, confining=100e3, young=6.76e6, poisson=0.3,
                 mu_cv=1.5, elastic_stages=2, hardening_stages=2, hardening_increment=-0.025,
-                band_stages=4, band_increment=0.05, band_dip=60.0, band_thickness=0.003,
-                beta_gamma=(0.0, 0.04, 0.08, 0.3), beta_values=(0.0, 0.1, 0.33, 0.0),
-                spacing=int(spacing), seed=int(seed))
+                band_stages=4, band_increment=0.05, band_dip=65.0, band_thickness=0.003,
+                beta_gamma=(0.0, 0.05, 0.076, 0.095, 0.115, 0.16, 0.21, 0.3),
+                beta_values=(0.0, 0.1, 0.33, 0.12, 0.065, 0.035, 0.012, 0.0),
+                band_load="slab", spacing=int(spacing), seed=int(seed))
 
 
 def ensure_data(directory: Path, spec) -> bool:
@@ -119,7 +139,11 @@ def analyse(data: Path, cfg: ExperimentConfig):
     from granular_ms.dic.analysis import analyse_dataset
     from granular_ms.dic.dataset import open_dataset
 
-    return analyse_dataset(open_dataset(data), threshold=cfg.threshold, poisson=cfg.poisson)
+    dataset = open_dataset(data, displacements=cfg.displacements, voxel_size=cfg.voxel_size,
+                           confining=cfg.confining)
+    return analyse_dataset(dataset, threshold=cfg.threshold, poisson=cfg.poisson,
+                           central=cfg.central, elastic_stages=cfg.elastic_stages,
+                           mu_cv=cfg.mu_cv, confining=cfg.confining)
 
 
 def stage_axial_strains(a) -> np.ndarray:
@@ -168,7 +192,10 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
         raise ValueError("experiment multiscale: the data set gives no confining pressure (dic.json 'confining')")
     c = a.calibration
     loading = Loading(float(confining), float(sched[-1]), len(sched), schedule=tuple(sched))
-    tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, cfg.mesh_size, cfg.cell)
+    if cfg.mesh == "dic-bricks":
+        tagged = meshes.dic_bricks(comm, a.specimen.to_local(a.centres))
+    else:
+        tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, cfg.mesh_size, cfg.cell)
     solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
                             SolverOptions(linear=cfg.linear_solver))
     map_stage = min(int(cfg.map_stage), a.num_stages)
@@ -204,11 +231,16 @@ def band_agreement(a, points: np.ndarray, gamma: np.ndarray, stage: int, thresho
     m, e = model > threshold, measured > threshold
     union = int((m | e).sum())
     inter = int((m & e).sum())
+    # the magnitude of the band's shear strain: mean γ over the measured band, both sides
+    mean_measured = float(measured[e].mean()) if e.any() else None
+    mean_model = float(model[e].mean()) if e.any() else None
     # None (JSON null) where a ratio is undefined: no element above the threshold
     return {"stage": int(stage), "threshold": float(threshold), "overlap": inter / union if union else None,
             "found": inter / int(e.sum()) if e.any() else None,
             "precision": inter / int(m.sum()) if m.any() else None,
             "elements_measured": int(e.sum()), "elements_model": int(m.sum()),
+            "mean_eps_s_measured": mean_measured, "mean_eps_s_model": mean_model,
+            "mean_eps_s_ratio": mean_model / mean_measured if e.any() and mean_measured else None,
             "model_gamma": model, "measured_gamma": measured}
 
 
@@ -263,6 +295,19 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
         d_v = relative_l2(exp["eps_s"], exp["eps_v"], es, ev)
         stage = min(int(cfg.map_stage), a.num_stages)
         band = band_agreement(a, points, gamma, stage, cfg.threshold)
+        spp = int(cfg.steps_per_stage)
+        # the model's q at the end of each DIC stage (the schedule lands on the stages)
+        q_stage = np.array([np.nan] + [float(q[k * spp]) for k in range(1, a.num_stages + 1)])
+        warnings = list(a.warnings)
+        low = [k for k in range(1, a.num_stages + 1)
+               if exp["q"][k] > 0 and q_stage[k] < LOW_Q_FRACTION * exp["q"][k]]
+        if low:
+            warnings.append(f"the model's q is below {LOW_Q_FRACTION:g} of the measured q at "
+                            f"stage(s) {low} (e.g. stage {low[0]}: {q_stage[low[0]] / 1e3:.1f} "
+                            f"kPa against {exp['q'][low[0]] / 1e3:.1f} kPa); check the "
+                            "calibration (mu_cv, elastic stages)")
+        for w in warnings[len(a.warnings):]:
+            log.warning("EXPERIMENT MULTISCALE WARNING: %s", w)
         write_table(out / "experiment.csv", exp)
         grid = np.linspace(d_q.x_lo, d_q.x_hi, 201)
         write_table(out / "comparison.csv", {
@@ -293,13 +338,21 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
             "calibration": {"shear_modulus": c.shear_modulus, "poisson": c.poisson,
                             "bulk_modulus": c.bulk_modulus, "mu_cv": c.mu_cv,
                             "peak_stage": c.peak_stage, "last_elastic_stage": c.last_elastic_stage,
+                            "elastic_stages_reason": c.reason, "split_stage": a.split_stage,
+                            "split_reason": a.split_reason(), "peak_mu": c.peak_mu,
                             "elements": int(len(a.elements)), "band_elements": int(a.in_band.sum()),
                             "dropped_nodes": a.cropping.report["dropped_nodes"]},
             "comparison": {"relative_l2_q": d_q.relative_l2, "eps_s_range": [d_q.x_lo, d_q.x_hi],
                            "relative_l2_q_axial": d_qa.relative_l2,
                            "relative_l2_eps_v": d_v.relative_l2,
                            "peak_q_experiment": float(np.max(a.curve.q)), "peak_q_multiscale": float(q.max()),
-                           "final_q_experiment": float(exp["q"][-1]), "final_q_multiscale": float(q[-1])},
+                           "final_q_experiment": float(exp["q"][-1]), "final_q_multiscale": float(q[-1]),
+                           "final_q_relative_difference": float(abs(q[-1] - exp["q"][-1]) / exp["q"][-1]),
+                           "q_stages_experiment": exp["q"].tolist(),
+                           "q_stages_multiscale": [None if not np.isfinite(v) else float(v) for v in q_stage]},
+            "warnings": warnings,
+            "flags": {"implausible_calibration": any("implausible" in w or "uncertain" in w for w in a.warnings),
+                      "low_model_q": bool(low), "no_localisation": a.split_stage > a.num_stages},
             "band": {k: v for k, v in band.items() if not k.endswith("_gamma")},
             "model": {k: model_summary[k] for k in ("steps", "dofs", "newton_iterations", "step_cuts",
                                                     "quadrature_points", "cell", "wall_time_s")},
