@@ -37,7 +37,7 @@ def _truth_beta(truth):
 
 def _overlap(a, truth, central):
     true_band = band_mask(a.centres, truth) & central_region(a.centres, a.specimen, central)
-    found = a.in_band
+    found = a.band_averaged
     recall = (found & true_band).sum() / true_band.sum()
     false = (found & ~true_band).sum() / found.sum()
     return recall, false, int(true_band.sum()), int(found.sum())
@@ -56,17 +56,25 @@ def test_band_found_and_its_beta_curve(manufactured, analysed, central):
     # the rules: zero in the elastic stages and at critical state
     assert np.all(a.beta_band[: truth["last_elastic_stage"] + 1] == 0.0)
     assert a.beta_band[truth["critical_stage"]] == 0.0
-    # before the rules the elastic stages show the elastic ratio -(1-2ν)/((2/3)(1+ν))
+    # the total increments of the elastic stages show the elastic ratio -(1-2ν)/((2/3)(1+ν));
+    # their plastic part is noise only
     nu = truth["poisson"]
-    assert a.beta_measured["band"][1] == pytest.approx(-(1 - 2 * nu) / (2 / 3 * (1 + nu)), abs=0.05)
+    assert a.beta_total["band"][1] == pytest.approx(-(1 - 2 * nu) / (2 / 3 * (1 + nu)), abs=0.05)
+    # the band of the provider spans the whole specimen whatever region its beta is averaged on
+    whole = band_mask(a.centres, truth)
+    assert (a.in_band & whole).sum() / whole.sum() >= 0.90
+    assert np.all(a.band_averaged <= a.in_band)
 
 
-def test_outside_frozen_at_the_peak_and_homogeneous_before(manufactured, analysed):
+def test_outside_holds_its_peak_value_while_it_unloads_and_homogeneous_before(manufactured, analysed):
     root, truth = manufactured
     a = analysed[None]
     peak = truth["peak_stage"]
     beta = _truth_beta(truth)
     assert a.peak_stage == peak
+    # the band forms right after the peak here; the blocks unload elastically after it
+    assert a.split_stage == peak + 1
+    assert not a.outside_flowing[peak + 1:].any()
     assert np.abs(a.beta_all[: peak + 1] - beta[: peak + 1]).max() <= BETA_TOL
     assert np.abs(a.beta_outside[: peak + 1] - beta[: peak + 1]).max() <= BETA_TOL
     assert np.all(a.beta_outside[peak:] == a.beta_outside[peak])

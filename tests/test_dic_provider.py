@@ -116,9 +116,10 @@ def test_a_cylinder_point_cloud_splits_along_the_manufactured_band(analysis_dir)
     pts = np.column_stack([r * np.cos(t), r * np.sin(t), z])
     g_post = a.eps_s_global[a.peak_stage + 1]
     _, beta = f(_query(pts, g_post))
-    k = a.peak_stage + 1
-    in_band = np.isclose(beta, a.beta_band[k])
-    assert np.all(in_band | np.isclose(beta, a.beta_outside[k]))
+    band_value, outside_value = f.curve("beta_band", g_post), f.curve("beta_outside", g_post)
+    assert abs(band_value - outside_value) > 0.05
+    in_band = np.isclose(beta, band_value)
+    assert np.all(in_band | np.isclose(beta, outside_value))
     # the points given the band value lie in the manufactured band (mapped into the local
     # frame), within the reach of the nearest-centre rule: band elements straddle the band edge
     # by up to half a spacing, a point lies up to half an element diagonal from its nearest
@@ -141,3 +142,28 @@ def test_missing_analysis_files(tmp_path):
         providers.create("dic", analysis=str(tmp_path))
     with pytest.raises(ValueError, match="frame"):
         DicField.from_analysis(None, frame="image")
+
+
+def test_beta_is_continuous_in_gamma_and_passes_through_the_stage_values(analysis_dir):
+    out, a, truth = analysis_dir
+    f = DicField.from_analysis(a)
+    g = a.eps_s_global
+    last_el = a.calibration.last_elastic_stage
+    # zero through the elastic stages, each plastic stage's value at its increment's mid-point
+    assert np.all(f.curve("beta_all", np.linspace(0, g[last_el], 7)) == 0.0)
+    for k in range(last_el + 1, a.num_stages + 1):
+        mid = 0.5 * (g[k - 1] + g[k])
+        for name in ("beta_all", "beta_band", "beta_outside"):
+            assert f.curve(name, mid) == pytest.approx(getattr(f, name)[k], abs=1e-12)
+    # no plateaus: within a plastic stage beta takes as many values as it is sampled at
+    k = last_el + 2
+    inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
+    assert np.unique(f.curve("beta_band", inside)).size == inside.size
+    # no jump anywhere: the largest change between neighbouring samples shrinks with the step
+    fine = np.linspace(0, g[-1], 20001)
+    jump = np.abs(np.diff(f.curve("beta_band", fine))).max()
+    assert jump < 1e-3
+    # before the localisation stage the band follows the homogeneous curve
+    pre = np.linspace(0, 0.5 * (g[a.split_stage - 2] + g[a.split_stage - 1]), 50)
+    assert np.allclose(f.curve("beta_band", pre), f.curve("beta_all", pre))
+    assert np.allclose(f.curve("beta_outside", pre), f.curve("beta_all", pre))

@@ -25,7 +25,8 @@
 8. the PIV curves: β = 0 in the elastic stages and from the critical-state stage on (default:
    the last stage); before the localisation stage band and outside follow the homogeneous β
    of all kept elements; from it on the band follows its own curve and the outside its own
-   while it flows (median plastic Δε_s at least ``outside_flow`` of its median Δε_s), else
+   while it flows (median plastic Δε_s at least ``outside_flow`` of its median Δε_s and above
+   three times the DIC noise, the median plastic Δε_s of the elastic stages), else
    holds its last value (an elastically unloading block keeps the friction it had); μ = β +
    μ_cv (2.16).
 
@@ -427,8 +428,11 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     with np.errstate(all="ignore"):
         out_med_p = np.nanmedian(eps_s_p[:, ~in_band], axis=1) if (~in_band).any() else np.zeros(n_st)
         out_med = np.nanmedian(eps_s[:, ~in_band], axis=1) if (~in_band).any() else np.ones(n_st)
+    # the DIC noise in a plastic shear increment: what the elastic stages show (no plastic
+    # strain there), so that a stiff block unloading by less than the noise is not "flowing"
+    noise = float(np.nanmedian(eps_s_p[:last_el])) if last_el > 0 else 0.0
     flowing = np.zeros(n_st + 1, dtype=bool)
-    flowing[1:] = out_med_p >= options.outside_flow * out_med
+    flowing[1:] = (out_med_p >= options.outside_flow * out_med) & (out_med_p > 3.0 * noise)
 
     b_all = np.array(raw["global"], float)
     b_all[stages <= last_el] = 0.0
