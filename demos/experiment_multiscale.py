@@ -21,7 +21,7 @@ from granular_ms.commands.demo import add_experiment_arguments, experiment_confi
 from granular_ms.workflows import experiment_multiscale
 
 #: The reduced case of the test: a coarse mesh, one load step per DIC stage.
-REDUCED = {"mesh_size": 0.004, "steps_per_stage": 1}
+REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
 #: What the reduced case gives (checked by tests/test_demo_experiment_multiscale.py).
 PINNED = {"relative_l2_q": 0.0953194, "peak_q_multiscale": 453550.5}
 

@@ -77,8 +77,10 @@ def test_outside_holds_its_peak_value_while_it_unloads_and_homogeneous_before(ma
     assert not a.outside_flowing[peak + 1:].any()
     assert np.abs(a.beta_all[: peak + 1] - beta[: peak + 1]).max() <= BETA_TOL
     assert np.abs(a.beta_outside[: peak + 1] - beta[: peak + 1]).max() <= BETA_TOL
-    assert np.all(a.beta_outside[peak:] == a.beta_outside[peak])
     assert a.beta_outside[peak] == pytest.approx(beta[peak], abs=BETA_TOL)
+    # after the peak the blocks keep the friction they flowed at: -q/p of the peak stage
+    assert np.allclose(a.beta_outside[peak + 1:], a.calibration.peak_mu - a.mu_cv)
+    assert np.all(a.beta_outside[peak + 1:] + a.mu_cv > a.mu_cv)
     # μ = β + μ_cv
     table = a.band_table()
     assert np.allclose(table["mu_band"], a.beta_band + a.mu_cv)
@@ -89,9 +91,14 @@ def test_load_curve_calibration(manufactured, analysed):
     a = analysed[None]
     c = a.calibration
     assert c.mu_cv == pytest.approx(truth["mu_cv"], rel=1e-3)
-    assert c.young_modulus == pytest.approx(truth["young_modulus"], rel=1e-6)
-    assert c.shear_modulus == pytest.approx(truth["shear_modulus"], rel=1e-6)
+    # G, K measured on the elastic stages with the DIC (noise 0.02 voxel over 50 voxels)
+    assert c.shear_modulus == pytest.approx(truth["shear_modulus"], rel=3e-3)
+    assert c.poisson == pytest.approx(truth["poisson"], abs=3e-3)
     assert c.last_elastic_stage == truth["last_elastic_stage"]
+    # with an assumed nu, E from the noise-free load curve is exact
+    assumed = analyse_dataset(open_dataset(root), poisson=truth["poisson"]).calibration
+    assert assumed.young_modulus == pytest.approx(truth["young_modulus"], rel=1e-6)
+    assert assumed.shear_modulus == pytest.approx(truth["shear_modulus"], rel=1e-6)
     assert a.critical_stage == truth["critical_stage"]
     # the paper's choice: μ_cv from -q/p at the onset (p = -σ_c - q/3)
     assert c.onset_q == pytest.approx(truth["onset_q"], rel=1e-3)

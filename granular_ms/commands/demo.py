@@ -118,14 +118,19 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
                    help="FE mesh: the gmsh cylinder, or trilinear bricks whose nodes are the DIC "
                    f"element centroids (the paper's Fig. 9) (default {d.mesh})")
     p.add_argument("--mesh-size", type=float, default=d.mesh_size,
-                   help=f"element size of the gmsh cylinder, m (default {d.mesh_size})")
+                   help="element size of the gmsh cylinder, m (default: the specimen's diameter "
+                   f"/ {d.mesh_divisions:g})")
+    p.add_argument("--mesh-divisions", type=float, default=d.mesh_divisions,
+                   help=f"element size = diameter / this when --mesh-size is not given (default {d.mesh_divisions:g})")
     p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
                    help=f"cylinder elements (default {d.cell})")
     p.add_argument("--steps-per-stage", type=int, default=d.steps_per_stage,
                    help=f"continuum load steps per DIC stage (default {d.steps_per_stage})")
     p.add_argument("--threshold", type=float, default=d.threshold,
                    help=f"band: accumulated eps_s above this (default {d.threshold})")
-    p.add_argument("--poisson", type=float, default=d.poisson, help=f"assumed (default {d.poisson})")
+    p.add_argument("--poisson", type=float, default=d.poisson,
+                   help="assume this Poisson's ratio (default: G and K measured on the elastic "
+                   "stages with the DIC)")
     p.add_argument("--central", type=float, metavar="F", default=d.central,
                    help="band beta: average over the band elements in the central region "
                    "(fraction F of radius and height); the band itself spans the specimen")
@@ -149,6 +154,7 @@ def experiment_config(args):
     from granular_ms.workflows.experiment_multiscale import ExperimentConfig
 
     return ExperimentConfig(data=args.data, mesh=args.mesh, mesh_size=args.mesh_size,
+                            mesh_divisions=args.mesh_divisions,
                             cell=args.cell, steps_per_stage=args.steps_per_stage,
                             threshold=args.threshold, poisson=args.poisson, central=args.central,
                             elastic_stages=args.elastic_stages, mu_cv=args.mu_cv,
@@ -160,7 +166,7 @@ def experiment_config(args):
 def report_experiment(summary: dict, out) -> None:
     c = summary["calibration"]
     print(f"DIC: {summary['stages']} stages, {c['elements']} elements ({c['band_elements']} in the band); "
-          f"G = {c['shear_modulus'] / 1e6:.4g} MPa (nu = {c['poisson']:g}), mu_cv = {c['mu_cv']:.3f}; "
+          f"G = {c['shear_modulus'] / 1e6:.4g} MPa (nu = {c['poisson']:.3f}), mu_cv = {c['mu_cv']:.3f}; "
           f"elastic stages 1..{c['last_elastic_stage']}, band from stage {c['split_stage']}")
     cmp = summary["comparison"]
     b = summary["band"]

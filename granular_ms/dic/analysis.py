@@ -16,19 +16,22 @@
    specimen whose γ at the last stage exceeds ``threshold``; ``central`` only restricts the
    elements whose β is averaged into the band curve;
 6. the localisation stage (:func:`~granular_ms.dic.plastic.localisation_stage`): the first
-   plastic stage whose increment concentrates in the band; before it the response is
+   plastic stage whose plastic increment concentrates in the band; before it the response is
    homogeneous, from it on band and outside part;
 7. the β of each region per increment: by default the **median of its elements' plastic β**,
    insensitive to the elements straddling the band edge (their interpolated strain mixes
    band and block kinematics) and to noisy elements; ``average="volume"`` takes the ratio of
    the volume-average plastic increments instead;
-8. the PIV curves: β = 0 in the elastic stages and from the critical-state stage on (default:
+8. μ_cv stays −q/p at the end of the elastic stages unless the first homogeneous plastic
+   stages are contractive: then it is −q/p where their β crosses zero (:func:`_contractive_onset`);
+9. the PIV curves: β = 0 in the elastic stages and from the critical-state stage on (default:
    the last stage); before the localisation stage band and outside follow the homogeneous β
    of all kept elements; from it on the band follows its own curve and the outside its own
-   while it flows (median plastic Δε_s at least ``outside_flow`` of its median Δε_s and above
-   three times the DIC noise, the median plastic Δε_s of the elastic stages), else
-   holds its last value (an elastically unloading block keeps the friction it had); μ = β +
-   μ_cv (2.16).
+   while it flows (median plastic Δε_s at least ``outside_flow`` (0.1) of its median Δε_s and above
+   three times the DIC noise, the median plastic Δε_s of the elastic stages); when it stops
+   flowing it keeps the friction it had, the measured −q/p at the end of its last plastic
+   stage, i.e. β = −q/p − μ_cv there (an elastically unloading block must not yield below the
+   stress it carried); μ = β + μ_cv (2.16).
 
 Element β in the per-stage fields is the measured ratio Δε_v/Δε_s of the total increment (no
 rule applied; NaN where Δε_s < ``min_shear``); ``beta_plastic`` that of the plastic part.
@@ -46,7 +49,9 @@ import numpy as np
 from granular_ms.dic import band as band_mod
 from granular_ms.dic import strain
 from granular_ms.dic import plastic as plastic_mod
-from granular_ms.dic.calibration import PLASTIC_FRACTION, CurveCalibration, calibrate
+from granular_ms.dic.calibration import (DILATANCY_TOLERANCE, PLASTIC_FRACTION, CurveCalibration,
+                                         calibrate)
+from granular_ms.dic.calibration import _p_of as cal_p
 from granular_ms.dic.dataset import Dataset
 from granular_ms.dic.errors import DicError
 from granular_ms.dic.grid import Cropping, RegularGrid, Specimen, crop, estimate_specimen
@@ -73,8 +78,10 @@ class Options:
             of radius and height (None: the whole band); the band itself is always found in the
             whole kept specimen; see :mod:`granular_ms.dic.band`.
         confining: confining pressure σ_c (magnitude) for p = −σ_c − q/3.
-        poisson: assumed Poisson's ratio for G from the load curve.
-        plastic_fraction: threshold of the elastic-stage rule (:mod:`granular_ms.dic.calibration`).
+        poisson: assumed Poisson's ratio for G from the load curve; None (default) measures
+            G and K on the elastic stages with the DIC (:mod:`granular_ms.dic.calibration`).
+        dilatancy_tolerance, plastic_fraction: thresholds of the elastic-stage rules
+            (:mod:`granular_ms.dic.calibration`).
         mu_cv: impose μ_cv instead of −q/p at the end of the elastic stages.
         elastic_stages: impose the number of elastic stages (stages 1..n).
         critical_stage: first stage at critical state (β = 0 there and after); default the last
@@ -94,15 +101,16 @@ class Options:
     threshold: float = band_mod.THRESHOLD
     central: float | None = None
     confining: float | None = None
-    poisson: float = 0.3
+    poisson: float | None = None
     plastic_fraction: float = PLASTIC_FRACTION
+    dilatancy_tolerance: float = DILATANCY_TOLERANCE
     mu_cv: float | None = None
     elastic_stages: int | None = None
     critical_stage: int | None = None
     min_shear: float = 1e-9
     average: str = "median"
     localisation_ratio: float = plastic_mod.LOCALISATION_RATIO
-    outside_flow: float = 0.5
+    outside_flow: float = 0.1
 
 
 AVERAGES = ("median", "volume")
@@ -211,6 +219,7 @@ class DicAnalysis:
             "beta_outside_measured": self.beta_measured["outside"],
             "beta_all_measured": self.beta_measured["global"],
             "beta_band_volume_average": h["band"].beta,
+            "outside_flowing": self.outside_flowing.astype(float),
             "beta_band_total": self.beta_total["band"],
             "beta_outside_total": self.beta_total["outside"],
             "gamma_band": h["band"].gamma,
@@ -225,6 +234,7 @@ class DicAnalysis:
         return {
             "mu_cv": c.mu_cv,
             "mu_cv_source": c.mu_cv_source,
+            "mu_cv_elastic_end": -c.onset_q / c.onset_p if c.onset_p else None,
             "shear_modulus": c.shear_modulus,
             "young_modulus": c.young_modulus,
             "bulk_modulus": c.bulk_modulus,
@@ -240,9 +250,11 @@ class DicAnalysis:
             "onset": {"line": c.onset_record, "axial_strain": c.onset_axial_strain,
                       "q": c.onset_q, "p": c.onset_p},
             "elastic_fit_records": c.fit_records,
-            "elastic_stages": {"last": c.last_elastic_stage, "source": c.elastic_source,
-                               "reason": c.reason, "plastic_fraction": list(c.plastic_fraction),
+            "elastic_stages": {"last": c.last_elastic_stage, "rule": c.elastic_rule,
+                               "reason": c.reason, "dilatancy": list(c.dilatancy),
+                               "plastic_fraction": list(c.plastic_fraction),
                                "threshold": c.threshold, "margin": c.margin},
+            "elastic_constants": c.elastic_constants_source,
             "split_stage": self.split_stage,
             "localisation": {"ratio": [_finite(v) for v in self.localisation],
                              "threshold": self.options.localisation_ratio,
@@ -297,6 +309,43 @@ def analyse_dataset(dataset: Dataset, **options) -> DicAnalysis:
 
 
 
+def _contractive_onset(cal, curve, rows, beta, split, options):
+    """μ_cv where β crosses zero when the first plastic stages are contractive.
+
+    The paper's rule takes μ_cv = −q/p at the end of the elastic stages, where β = 0 is
+    assumed. When the first homogeneous plastic stage is contractive (plastic β < 0), β = 0
+    is reached later, and by (2.16) −q/p there is μ_cv: the stress of stage k is on the cone
+    of the increment ending at k, so −q/p is interpolated linearly between the two stages
+    whose β brackets zero. Kept as the paper's value when β ≥ 0 from the start or when no
+    homogeneous stage crosses zero (then with a warning).
+    """
+    import dataclasses
+
+    if options.mu_cv is not None:
+        return cal
+    first = cal.last_elastic_stage + 1
+    homogeneous = [k for k in range(first, split) if np.isfinite(beta[k])]
+    if not homogeneous or beta[homogeneous[0]] >= 0:
+        return cal
+    mu = [-curve.q[rows[k]] / cal_p(curve, rows[k], options.confining) for k in range(len(rows))]
+    for k0, k1 in zip(homogeneous, homogeneous[1:]):
+        if beta[k0] < 0 <= beta[k1]:
+            t = -beta[k0] / (beta[k1] - beta[k0])
+            found = float(mu[k0] + t * (mu[k1] - mu[k0]))
+            reason = (f"-q/p where the plastic beta of the homogeneous stages crosses zero, "
+                      f"between stage {k0} (beta {beta[k0]:.3f}, -q/p {mu[k0]:.4f}) and stage "
+                      f"{k1} (beta {beta[k1]:.3f}, -q/p {mu[k1]:.4f}): the first plastic stages "
+                      f"are contractive, so -q/p = {cal.mu_cv:.4f} at the end of the elastic "
+                      "stages lies below mu_cv")
+            log.info("mu_cv = %.4f: %s", found, reason)
+            return dataclasses.replace(cal, mu_cv=found, mu_cv_source=reason)
+    warning = (f"the homogeneous plastic stages {homogeneous} are contractive and their beta "
+               f"never reaches zero; mu_cv = {cal.mu_cv:.4f} (-q/p at the end of the elastic "
+               "stages) is then a lower bound")
+    log.warning("CALIBRATION WARNING: %s", warning)
+    return dataclasses.replace(cal, warnings=cal.warnings + (warning,))
+
+
 def _finite(v):
     v = float(v)
     return v if np.isfinite(v) else None
@@ -347,12 +396,6 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     timings["grid"] = time.perf_counter() - t
 
     stages = np.arange(n_st + 1)
-    cal = calibrate(curve, stages, confining=options.confining, poisson=options.poisson,
-                    plastic_fraction=options.plastic_fraction, mu_cv=options.mu_cv,
-                    elastic_stages=options.elastic_stages)
-    rows = [curve.row_of(int(s)) for s in stages]
-    p_stage = curve.p[rows] if np.all(np.isfinite(curve.p[rows])) else None
-    dq, dp = plastic_mod.stress_increments(curve.q[rows], p_stage)
 
     t = time.perf_counter()
     specimen = options.specimen or estimate_specimen(grid, good.all(axis=0))
@@ -383,10 +426,22 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
         return plastic_mod.plastic_part(increment(k), dq[k], dp[k], cal.shear_modulus,
                                         cal.bulk_modulus)
 
+    w_all = volumes / volumes.sum()
+    global_strain = np.zeros((n_st + 1, 3, 3))
     for k in range(n_st):
         d_eps = increment(k)
         eps_v[k], eps_s[k], beta[k] = strain.increment_invariants(d_eps, options.min_shear)
-        d_p = plastic_mod.plastic_part(d_eps, dq[k], dp[k], cal.shear_modulus, cal.bulk_modulus)
+        global_strain[k + 1] = global_strain[k] + np.einsum("e,eij->ij", w_all, d_eps)
+
+    cal = calibrate(curve, stages, confining=options.confining, poisson=options.poisson,
+                    global_strain=global_strain, dilatancy_tolerance=options.dilatancy_tolerance,
+                    plastic_fraction=options.plastic_fraction, mu_cv=options.mu_cv,
+                    elastic_stages=options.elastic_stages)
+    rows = [curve.row_of(int(s)) for s in stages]
+    p_stage = curve.p[rows] if np.all(np.isfinite(curve.p[rows])) else None
+    dq, dp = plastic_mod.stress_increments(curve.q[rows], p_stage)
+    for k in range(n_st):
+        d_p = plastic_increment(k)
         _, eps_s_p[k], beta_p[k] = strain.increment_invariants(d_p, options.min_shear)
     gamma = np.cumsum(eps_s, axis=0)
     eps_v_total = np.cumsum(eps_v, axis=0)
@@ -418,7 +473,7 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     if not 0 <= critical <= n_st:
         raise DicError(f"analysis: critical_stage must lie in 0..{n_st} (0 = none), found {critical}")
     last_el = cal.last_elastic_stage
-    ratios = plastic_mod.localisation_ratios(eps_s, in_band)
+    ratios = plastic_mod.localisation_ratios(eps_s_p, in_band)
     split = plastic_mod.localisation_stage(ratios, last_el, options.localisation_ratio)
     warnings = list(cal.warnings)
     if split is None:
@@ -434,16 +489,26 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     flowing = np.zeros(n_st + 1, dtype=bool)
     flowing[1:] = (out_med_p >= options.outside_flow * out_med) & (out_med_p > 3.0 * noise)
 
+    cal = _contractive_onset(cal, curve, rows, raw["global"], split, options)
     b_all = np.array(raw["global"], float)
     b_all[stages <= last_el] = 0.0
     if critical > 0:
         b_all[stages >= critical] = 0.0
     b_all[0] = 0.0
     b_band, b_out = b_all.copy(), b_all.copy()
+    flowing[:split] = True
+    flowing[: last_el + 1] = False
+    p_stage_or_conf = [cal_p(curve, r, options.confining) for r in rows]
     for k in range(split, n_st + 1):
         b_band[k] = 0.0 if (critical > 0 and k >= critical) else raw["band"][k]
-        b_out[k] = raw["outside"][k] if flowing[k] and np.isfinite(raw["outside"][k]) else b_out[k - 1]
-    flowing[:split] = True
+        if flowing[k] and np.isfinite(raw["outside"][k]):
+            b_out[k] = raw["outside"][k]
+        elif flowing[k - 1]:
+            # a block that stops flowing keeps the friction it had: the measured −q/p at the
+            # end of its last plastic stage (2.16 with the stress it was flowing at)
+            b_out[k] = -curve.q[rows[k - 1]] / p_stage_or_conf[k - 1] - cal.mu_cv
+        else:
+            b_out[k] = b_out[k - 1]
     for name, b in (("band", b_band), ("outside", b_out), ("all", b_all)):
         undefined = [int(s) for s in stages[1:] if not np.isfinite(b[s])]
         if undefined:

@@ -2,23 +2,30 @@
 
 The rules (docs/dic-calibration.md has the reasoning and the numbers):
 
-- **Young's modulus** E: least-squares slope of q against −ε_a over the records from stage 0 up
-  to stage 1 (the first DIC increment is taken as elastic). A curve known only at the scans
-  gives the secant of stage 1. With an assumed Poisson's ratio ν (0.3 for sand),
-  G = E / (2(1 + ν)) and K = 2G(1 + ν)/(3(1 − 2ν)).
-- **Elastic stages**: per increment k (stage k−1 → k) the *plastic fraction*
-  f_k = 1 − (Δq_k / E) / |Δε_a,k|, the share of the axial strain increment the elastic line does
-  not explain (0 for an elastic increment, ~1 for plastic flow on a flat curve, > 1 when q
-  falls). Stages 1..n are elastic when f_k < ``plastic_fraction`` (0.5) for every k ≤ n and
-  f_{n+1} ≥ it. Sand's hardening modulus is a small fraction of E, so f jumps from a few
-  per cent to well above one half at the onset: a smooth pre-peak bending of a few per cent,
-  or a sample that moves a little, does not move the decision. The margin, min |f_k − 0.5|
-  over the stages it rests on, is reported, with a warning when it is below 0.15.
+- **Elastic stages**, from the DIC when its global strain history is given: stage 1 is taken
+  as elastic, and stages 1..n are elastic when the dilatancy ratio Δε_v/Δε_s of the global
+  (volume-average) DIC increment of every stage k ≤ n stays within ``dilatancy_tolerance``
+  (0.05) of stage 1's, and that of stage n + 1 does not. An elastic increment at constant
+  confining pressure has the ratio −G/K whatever its size (−0.46 for ν = 0.3, −0.6 for
+  ν = 0.25); plastic flow moves it by the plastic share times (β − (−G/K)), 0.1 to 0.5 in
+  sand. The ratio is an average over thousands of elements, so neither DIC noise nor a load
+  record that moves a little changes the decision; the load curve's stiffness is not used,
+  because a short increment's secant stiffness swings with a small error in q.
+  Without the DIC history the load curve decides: the *plastic fraction*
+  f_k = 1 − (Δq_k/E)/|Δε_a,k| of stage k's axial strain increment must stay below
+  ``plastic_fraction`` (0.5). f_k is reported in both cases.
+- **Elastic constants**: with the DIC history and no ``poisson`` given, G and K are measured on
+  the elastic stages: q = 3G ε_s and p − p_0 = K ε_v by least squares over stages 0..n (ε_s,
+  ε_v of the global DIC strain, q and p of the load curve), so ν is measured too. Otherwise
+  Young's modulus E is the least-squares slope of q against −ε_a over the records from stage 0
+  up to stage 1 and an assumed ν (0.3 for sand) gives G = E/(2(1 + ν)) and
+  K = 2G(1 + ν)/(3(1 − 2ν)).
 - **μ_cv** = −q/p at the end of the elastic stages (the paper's rule, 1.5 for Hostun sand at
   100 kPa), p from the ``mean_stress`` column or p = −σ_c − q/3 at confining pressure σ_c.
 - **Peak stage**: the DIC stage with the largest q.
 - **Plausibility**: a warning when μ_cv is below ``MU_CV_PEAK_RATIO`` of the peak's −q/p (sand's
-  peak friction exceeds its critical-state friction by tens of per cent, not by a factor of two).
+  peak friction exceeds its critical-state friction by tens of per cent, not by a factor of two),
+  and when the decision on the elastic stages lies close to its threshold.
 
 Sign convention: tension positive, so ε_a < 0 and p < 0 in compression; q ≥ 0; Pa.
 """
@@ -38,8 +45,10 @@ log = logging.getLogger(__name__)
 
 #: Default threshold on the plastic fraction of a stage's axial strain increment.
 PLASTIC_FRACTION = 0.5
-#: A decision closer than this to the threshold is reported as uncertain.
-MARGIN_WARNING = 0.15
+#: Default tolerance on the change of the global DIC dilatancy ratio from stage 1's.
+DILATANCY_TOLERANCE = 0.05
+#: A decision closer than this fraction of its threshold to it is reported as uncertain.
+MARGIN_WARNING = 0.3
 #: μ_cv below this fraction of the peak's −q/p is implausible for sand.
 MU_CV_PEAK_RATIO = 0.6
 
@@ -48,8 +57,9 @@ MU_CV_PEAK_RATIO = 0.6
 class CurveCalibration:
     """Results of :func:`calibrate` (SI units, tension positive).
 
-    ``plastic_fraction`` holds f_k for the stages 1..N (index k − 1); ``reason`` says in words
-    which stage ended the elastic range and why; ``warnings`` lists implausible outcomes.
+    ``plastic_fraction`` holds f_k for the stages 1..N (index k − 1), ``dilatancy`` the global
+    DIC Δε_v/Δε_s per stage (empty without the DIC); ``reason`` says in words which stage
+    ended the elastic range and why; ``warnings`` lists implausible outcomes.
     """
 
     young_modulus: float
@@ -69,6 +79,9 @@ class CurveCalibration:
     peak_q: float
     peak_mu: float
     plastic_fraction: tuple
+    dilatancy: tuple
+    elastic_rule: str
+    elastic_constants_source: str
     threshold: float
     margin: float | None
     reason: str
@@ -109,13 +122,44 @@ def plastic_fractions(ea: np.ndarray, q: np.ndarray, young: float) -> np.ndarray
         return np.where(d_ea > 0, 1.0 - np.diff(q) / young / d_ea, np.nan)
 
 
-def calibrate(curve: LoadCurve, stages, *, confining: float | None = None, poisson: float = 0.3,
+def _elastic_constants_from_dic(curve, rows, strain, last, confining) -> tuple[float, float]:
+    """G, K (Pa) by least squares over stages 0..last: q = 3G ε_s, p − p_0 = K ε_v."""
+    from granular_ms import tensors
+
+    eps = np.asarray(strain[: last + 1], float)
+    es, ev = tensors.deviatoric_strain(eps), tensors.volumetric_strain(eps)
+    q = curve.q[rows[: last + 1]]
+    p = np.array([_p_of(curve, r, confining) for r in rows[: last + 1]])
+    shear = float(np.dot(es, q - q[0]) / (3.0 * np.dot(es, es)))
+    bulk = float(np.dot(ev, p - p[0]) / np.dot(ev, ev))
+    if not (shear > 0 and bulk > 0):
+        raise DicError(f"{curve.source}: the elastic stages 1..{last} give G = {shear:.4g} Pa, "
+                       f"K = {bulk:.4g} Pa from the DIC strain and the load curve; check the "
+                       "signs (tension positive) or give poisson / --poisson")
+    return shear, bulk
+
+
+def _dilatancy(strain: np.ndarray) -> np.ndarray:
+    """Δε_v/Δε_s of the increments of a strain history ``(N + 1, 3, 3)``."""
+    from granular_ms import tensors
+
+    inc = np.diff(np.asarray(strain, float), axis=0)
+    es = tensors.deviatoric_strain(inc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(es > 0, tensors.volumetric_strain(inc) / es, np.nan)
+
+
+def calibrate(curve: LoadCurve, stages, *, confining: float | None = None,
+              poisson: float | None = None, global_strain: np.ndarray | None = None,
+              dilatancy_tolerance: float = DILATANCY_TOLERANCE,
               plastic_fraction: float = PLASTIC_FRACTION, mu_cv: float | None = None,
               elastic_stages: int | None = None) -> CurveCalibration:
     """Calibrate from the load curve; ``stages`` are the DIC stages 0..N it must cover.
 
-    ``mu_cv`` or ``elastic_stages`` (the number of elastic stages after stage 0) override the
-    values found on the curve.
+    ``global_strain`` ``(N + 1, 3, 3)`` is the accumulated volume-average DIC strain of the
+    kept elements (tension positive); without it only the load curve is used. ``poisson``
+    None measures ν with the DIC (0.3 without it). ``mu_cv`` or ``elastic_stages`` (the
+    number of elastic stages after stage 0) override the values found.
     """
     stages = [int(s) for s in stages]
     missing = [s for s in stages if s not in set(curve.stages.tolist())]
@@ -125,37 +169,63 @@ def calibrate(curve: LoadCurve, stages, *, confining: float | None = None, poiss
         raise DicError(f"{curve.source}: need stages 0 and at least 1")
     if not 0 < plastic_fraction < 1:
         raise DicError(f"calibration: plastic_fraction must lie in (0, 1), found {plastic_fraction}")
+    if not dilatancy_tolerance > 0:
+        raise DicError(f"calibration: dilatancy_tolerance must be > 0, found {dilatancy_tolerance}")
     if float(curve.q.max()) <= 0:
         raise DicError(f"{curve.source}: the deviator stress is zero throughout")
     rows = [curve.row_of(s) for s in stages]
     ea_s, q_s = curve.axial_strain[rows], curve.q[rows]
     young, fit_records = young_modulus(curve, rows[1])
-    elastic = ElasticConstants.from_shear(young / (2.0 * (1.0 + poisson)), poisson)
     f = plastic_fractions(ea_s, q_s, young)
     n = len(stages) - 1
+    dil = _dilatancy(global_strain) if global_strain is not None else np.array([])
+    if dil.size and dil.size != n:
+        raise DicError(f"calibration: global_strain holds {dil.size + 1} stages, the data {n + 1}")
     peak_stage = max(stages, key=lambda s: (q_s[s], -s))
-    plastic = [k for k in range(1, n + 1) if not f[k - 1] < plastic_fraction]
+    margin = None
     if elastic_stages is not None:
         if not 0 <= int(elastic_stages) <= n:
             raise DicError(f"calibration: elastic_stages must lie in 0..{n}, found {elastic_stages}")
         last_elastic = int(elastic_stages)
-        source = "given"
+        rule = "given"
         reason = f"stages 1..{last_elastic} elastic as given"
-        margin = None
+    elif dil.size:
+        rule = "dilatancy of the global DIC increment"
+        change = np.abs(dil - dil[0])
+        plastic = [k for k in range(2, n + 1) if not change[k - 1] <= dilatancy_tolerance]
+        if not plastic:
+            raise DicError(f"{curve.source}: every stage's global DIC dilatancy stays within "
+                           f"{dilatancy_tolerance:g} of stage 1's ({dil[0]:.3f}); no onset of "
+                           "plasticity found (give elastic_stages / --elastic-stages)")
+        last_elastic = plastic[0] - 1
+        margin = float(np.min(np.abs(change[:last_elastic + 1] - dilatancy_tolerance))) / dilatancy_tolerance
+        reason = (f"stage {last_elastic} is the last elastic stage: the global DIC increments of "
+                  f"stages 1..{last_elastic} have dilatancy ratios "
+                  f"{', '.join(f'{v:.3f}' for v in dil[:last_elastic])} (elastic: constant), "
+                  f"stage {last_elastic + 1} has {dil[last_elastic]:.3f}, "
+                  f"{change[last_elastic]:.3f} from stage 1's > {dilatancy_tolerance:g}")
     else:
+        rule = "plastic fraction of the load curve"
+        plastic = [k for k in range(1, n + 1) if not f[k - 1] < plastic_fraction]
         if not plastic:
             raise DicError(f"{curve.source}: every stage increment stays on the elastic line "
                            f"(plastic fraction < {plastic_fraction:g}); no onset of plasticity "
                            "found (give elastic_stages / --elastic-stages)")
         last_elastic = plastic[0] - 1
-        source = "plastic fraction of the load curve"
-        used = f[:last_elastic + 1]
-        margin = float(np.min(np.abs(used - plastic_fraction)))
+        margin = float(np.min(np.abs(f[:last_elastic + 1] - plastic_fraction))) / plastic_fraction
         reason = (f"stage {last_elastic} is the last elastic stage: the increments to stages "
                   f"1..{last_elastic} have plastic fractions "
                   f"{', '.join(f'{v:.3f}' for v in f[:last_elastic]) or '-'} < {plastic_fraction:g} "
                   f"and the increment to stage {last_elastic + 1} has {f[last_elastic]:.3f} "
                   f"(f = 1 - (dq/E)/|d eps_a|, E = {young:.4g} Pa from stage 1)")
+    if poisson is None and global_strain is not None and last_elastic >= 1:
+        shear, bulk = _elastic_constants_from_dic(curve, rows, global_strain, last_elastic, confining)
+        elastic = ElasticConstants(bulk=bulk, shear=shear, method="DIC")
+        constants_source = f"q = 3G eps_s, p - p0 = K eps_v over the DIC stages 0..{last_elastic}"
+    else:
+        nu = 0.3 if poisson is None else float(poisson)
+        elastic = ElasticConstants.from_shear(young / (2.0 * (1.0 + nu)), nu)
+        constants_source = f"E from the load curve up to stage 1, assumed nu = {nu:g}"
     row = rows[last_elastic]
     onset_p = _p_of(curve, row, confining)
     found_mu_cv = -float(q_s[last_elastic]) / onset_p if last_elastic > 0 else float("nan")
@@ -166,8 +236,8 @@ def calibrate(curve: LoadCurve, stages, *, confining: float | None = None, poiss
     result_mu = float(mu_cv) if mu_cv is not None else found_mu_cv
     warnings = []
     if margin is not None and margin < MARGIN_WARNING:
-        warnings.append(f"the elastic stages are uncertain: a plastic fraction lies within "
-                        f"{margin:.3f} of the threshold {plastic_fraction:g} ({reason})")
+        warnings.append(f"the elastic stages are uncertain: a stage lies within "
+                        f"{100 * margin:.0f} % of the threshold ({reason})")
     if result_mu < MU_CV_PEAK_RATIO * peak_mu:
         warnings.append(f"implausible mu_cv = {result_mu:.3f}: below {MU_CV_PEAK_RATIO:g} of the "
                         f"peak's -q/p = {peak_mu:.3f} (stage {peak_stage}); check the elastic "
@@ -175,19 +245,23 @@ def calibrate(curve: LoadCurve, stages, *, confining: float | None = None, poiss
     if last_elastic >= peak_stage:
         warnings.append(f"the elastic stages reach the peak stage {peak_stage}: no hardening "
                         "stage is left")
+    nu_found = elastic.poisson
     result = CurveCalibration(
-        young_modulus=young, shear_modulus=elastic.shear, bulk_modulus=elastic.bulk,
-        poisson=float(poisson), fit_records=fit_records, onset_record=int(curve.lines[row]),
+        young_modulus=elastic.young if elastic.method == "DIC" else young,
+        shear_modulus=elastic.shear, bulk_modulus=elastic.bulk,
+        poisson=float(nu_found), fit_records=fit_records, onset_record=int(curve.lines[row]),
         onset_axial_strain=float(ea_s[last_elastic]), onset_q=float(q_s[last_elastic]),
         onset_p=onset_p, mu_cv=result_mu,
         mu_cv_source="given" if mu_cv is not None else "-q/p at the end of the elastic stages",
-        last_elastic_stage=last_elastic, elastic_source=source, peak_stage=int(peak_stage),
+        last_elastic_stage=last_elastic, elastic_source=rule, peak_stage=int(peak_stage),
         peak_q=float(q_s[peak_stage]), peak_mu=peak_mu,
-        plastic_fraction=tuple(float(v) for v in f), threshold=float(plastic_fraction),
+        plastic_fraction=tuple(float(v) for v in f), dilatancy=tuple(float(v) for v in dil),
+        elastic_rule=rule, elastic_constants_source=constants_source,
+        threshold=float(dilatancy_tolerance if dil.size else plastic_fraction),
         margin=margin, reason=reason, warnings=tuple(warnings))
-    log.info("load curve: E = %.4g Pa from %d records, G = %.4g Pa (nu = %g); %s; mu_cv = %.4f "
-             "(%s); peak stage %d (-q/p = %.4f)", young, fit_records, elastic.shear, poisson,
-             reason, result.mu_cv, result.mu_cv_source, peak_stage, peak_mu)
+    log.info("load curve: G = %.4g Pa, K = %.4g Pa (nu = %.3f; %s); %s; mu_cv = %.4f (%s); "
+             "peak stage %d (-q/p = %.4f)", elastic.shear, elastic.bulk, nu_found,
+             constants_source, reason, result.mu_cv, result.mu_cv_source, peak_stage, peak_mu)
     for w in warnings:
         log.warning("CALIBRATION WARNING: %s", w)
     return result

@@ -13,10 +13,11 @@ specimen's mean stress state):
 (tension positive, z axial: q rising makes σ_zz more compressive). Δp is the load curve's
 ``mean_stress`` increment, or −Δq/3 at constant confining pressure.
 
-The localisation stage is the first stage whose increment concentrates in the band: the median
-Δε_s of the band elements exceeds ``LOCALISATION_RATIO`` (2) times the median Δε_s of the
-others. A homogeneous increment gives a ratio near 1 and a localised one of order ten or more,
-so the decision has a wide margin either way.
+The localisation stage is the first plastic stage whose plastic increment concentrates in the
+band: the median plastic Δε_s of the band elements exceeds ``LOCALISATION_RATIO`` (2) times the
+median of the others. A homogeneous increment gives a ratio near 1 and a localised one of order
+ten or more; the plastic part is used because the elastic strain, the same everywhere, would
+dilute the ratio of a band that forms while the rest still hardens.
 """
 
 from __future__ import annotations

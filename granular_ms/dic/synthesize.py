@@ -10,23 +10,25 @@ The manufactured test (tension positive, z axial, SI units):
    confining pressure, Young's modulus E and Poisson's ratio ν: Δε_a = −ε_y/n per stage up to
    ε_y = q_y/E, Δε_r = −ν Δε_a; q = E |ε_a|. q_y is the deviator at which −q/p = μ_cv.
 2. **homogeneous plastic stages** (``hardening_stages``): Δε_a = ``hardening_increment`` per
-   stage; q at the end of the stage is the homogeneous flow stress of μ = μ_cv + β,
-   q = 3μσ_c/(3 − μ), with β = β(γ) the prescribed dilatancy curve at mid-increment (γ the
-   accumulated Δε_s); the increment is the elastic strain of the stress increment Δq plus a
-   plastic strain Δλ (3s/(2q) + β δ/3) of exactly that β (the model's flow rule); the last
-   one is the peak stage.
+   stage. β(γ_p) is the prescribed dilatancy curve, γ_p the accumulated Δε_s since the onset
+   of plasticity (the end of the elastic stages). The increment is the elastic strain of the
+   stress increment Δq plus a plastic strain Δλ (3s/(2q) + β δ/3) (the model's flow rule)
+   with β the curve's value at mid-increment (its mean rate); q at the end of the stage is the
+   homogeneous flow stress q = 3μσ_c/(3 − μ) of μ = μ_cv + β at the stage's end, the state a
+   model whose β follows the curve reaches there; the last one is the peak stage.
 3. **localised stages** (``band_stages``): all further plastic deformation in a planar band of
    thickness t, normal n (dip ``band_dip`` of the plane from horizontal, dip direction
    ``band_azimuth`` from x), through the specimen centre. The block above slides by
    J = Δg m + Δn n (m the down-dip direction in the plane), the block below stays, and the
    displacement varies linearly across the band, so the band's plastic strain is uniform with
-   Δε_s = ``band_increment`` and Δε_v/Δε_s = β(γ_band); the last stage is at critical state
+   Δε_s = ``band_increment`` and Δε_v/Δε_s = β at mid-increment; the last stage is at critical state
    (β = 0, isochoric shearing). The whole specimen also takes the elastic strain of the
    stress increment: the blocks unload elastically as q falls.
 
 The load q after a localised stage is, with ``band_load="slab"`` (default), the q at which the
 band flows (:func:`granular_ms.dic.slab.slab_q`: limit analysis of a weak slab of μ = μ_cv + β
-and dilatancy β at the band's dip, the blocks rigid), which is what a Drucker–Prager model with
+and dilatancy β, the band's at the end of the stage, at the band's dip, the blocks rigid),
+which is what a Drucker–Prager model with
 these PIVs can carry; ``band_load="homogeneous"`` takes the homogeneous flow stress of the
 band's μ instead, which such a band cannot soften down to (docs/dic-calibration.md). Records
 between the stages: ``records_per_stage`` per stage interval (linear in the elastic part,
@@ -128,7 +130,8 @@ class Spec:
                 raise DicError(f"synthesize: {message}")
 
     def beta(self, gamma: float) -> float:
-        """The prescribed dilatancy β(γ) (linear in the table, held at the ends)."""
+        """The prescribed dilatancy β(γ_p) (linear in the table, held at the ends); γ_p is the
+        accumulated deviatoric strain since the onset of plasticity."""
         return float(np.interp(gamma, self.beta_gamma, self.beta_values))
 
     def q_of_mu(self, mu: float) -> float:
@@ -165,9 +168,8 @@ class _Stage:
 _COMPRESSION = np.diag([0.5, 0.5, -1.0])
 
 
-def _hardening(spec: Spec, a: float, beta: float, q_from: float) -> tuple[np.ndarray, float, float]:
-    """Homogeneous plastic increment of axial strain ``a`` at dilatancy β: (Δε, Δε_s, q)."""
-    q = spec.q_of_mu(spec.mu_cv + beta)
+def _hardening(spec: Spec, a: float, beta: float, q: float, q_from: float) -> tuple[np.ndarray, float]:
+    """Homogeneous increment of axial strain ``a``: elastic for q_from → q, plastic at β."""
     dq = q - q_from
     elastic = plastic_mod.elastic_increment(dq, -dq / 3.0, spec.shear, spec.bulk)
     d_lambda = (a - elastic[2, 2]) / (beta / 3.0 - 1.0)
@@ -176,7 +178,7 @@ def _hardening(spec: Spec, a: float, beta: float, q_from: float) -> tuple[np.nda
                        f"small for the stress increment {dq:.4g} Pa (elastic axial strain "
                        f"{elastic[2, 2]:.4g}); raise |hardening_increment|")
     inc = elastic + d_lambda * (_COMPRESSION + beta / 3.0 * np.eye(3))
-    return inc, float(deviatoric_strain(inc)), q
+    return inc, float(deviatoric_strain(inc))
 
 
 def plan(spec: Spec) -> tuple[list[_Stage], dict]:
@@ -200,16 +202,22 @@ def plan(spec: Spec) -> tuple[list[_Stage], dict]:
                              beta_kinematic=float(np.trace(inc)) / dg, d_gamma=dg, gamma=gamma,
                              d_axial=a, q=spec.young * abs(ea), q_homogeneous=spec.young * abs(ea)))
     q_prev = stages[-1].q
+    gamma_y = gamma  # β(γ) is prescribed from the onset of plasticity on
+
+    def beta_at(g: float) -> float:
+        return spec.beta(g - gamma_y)
+
     for _ in range(spec.hardening_stages):
         a = spec.hardening_increment
-        beta = spec.beta(gamma)
-        for _ in range(50):  # β at mid-increment: a fixed point, converged to round-off
-            inc, dg, q = _hardening(spec, a, beta, q_prev)
-            beta_new = spec.beta(gamma + 0.5 * dg)
-            if abs(beta_new - beta) < 1e-14:
+        beta, q = beta_at(gamma), q_prev
+        for _ in range(100):  # β at mid-increment and q at its end: a fixed point
+            inc, dg = _hardening(spec, a, beta, q, q_prev)
+            beta_new = beta_at(gamma + 0.5 * dg)
+            q_new = spec.q_of_mu(spec.mu_cv + beta_at(gamma + dg))
+            if abs(beta_new - beta) < 1e-14 and abs(q_new - q) < 1e-8:
                 break
-            beta = beta_new
-        inc, dg, q = _hardening(spec, a, beta, q_prev)
+            beta, q = beta_new, q_new
+        inc, dg = _hardening(spec, a, beta, q, q_prev)
         gamma += dg
         stages.append(_Stage("homogeneous", strain=inc, beta=beta,
                              beta_kinematic=float(np.trace(inc)) / dg, d_gamma=dg, gamma=gamma,
@@ -219,9 +227,11 @@ def plan(spec: Spec) -> tuple[list[_Stage], dict]:
     for k in range(spec.band_stages):
         des = spec.band_increment
         critical = k == spec.band_stages - 1
-        beta = 0.0 if critical else spec.beta(gamma + 0.5 * des)
-        q_hom = float(spec.q_of_mu(spec.mu_cv + beta))
-        q_slab = float(slab.slab_q(spec.mu_cv + beta, beta, spec.band_dip, spec.confining))
+        # the increment's β at its mid-point; the load at its end, with the β reached there
+        beta = 0.0 if critical else beta_at(gamma + 0.5 * des)
+        beta_end = 0.0 if critical else beta_at(gamma + des)
+        q_hom = float(spec.q_of_mu(spec.mu_cv + beta_end))
+        q_slab = float(slab.slab_q(spec.mu_cv + beta_end, beta_end, spec.band_dip, spec.confining))
         q = q_slab if spec.band_load == "slab" else q_hom
         dq = q - q_prev
         elastic = plastic_mod.elastic_increment(dq, -dq / 3.0, spec.shear, spec.bulk)

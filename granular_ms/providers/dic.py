@@ -8,6 +8,9 @@ The field answers from what ``granular-ms dic analyse`` found (or a
   curves, piecewise linear through β = 0 at the ends of the elastic stages and through each
   plastic stage's β at its increment's mid-point (γ_{k−1} + γ_k)/2 (the increment's β is its
   mean rate), held beyond the last knot: μ and β change with every load step, not per stage;
+- where the outside stops flowing (elastic unloading after stage K, ``outside_flowing``), its
+  held value is reached at γ_K, the end of its last plastic stage, not at the next mid-point:
+  the block keeps the friction it had when it stopped;
 - a point whose nearest DIC element centre is a band element (of the whole specimen) follows
   the band curve ``beta_band``, any other point ``beta_outside``; both equal ``beta_all`` (the
   homogeneous response) before the localisation stage ``split_stage``, so the split is
@@ -65,6 +68,12 @@ class DicField:
         last_elastic: the last elastic stage (β = 0 up to γ at its end).
         split_stage: the localisation stage (default ``peak_stage + 1``): before it band and
             outside follow ``beta_all``.
+        outside_flowing: ``(N + 1,)`` whether the outside flows at each stage (default: all).
+        predict: look the curves up at the predicted mid-step γ, γ + ½(γ − γ_prev), γ_prev the
+            driving γ of the previous load step: the PIVs are frozen over a step, and the
+            mid-step value (a midpoint rule) does not lag the curves by a step the way the
+            start-of-step value does. Global drive only; the field then remembers the γ of
+            the last step it was asked about (one field per run).
     """
 
     centres: np.ndarray
@@ -79,6 +88,8 @@ class DicField:
     source: str = field(default="in memory", compare=False)
     last_elastic: int = 0
     split_stage: int | None = None
+    outside_flowing: np.ndarray | None = None
+    predict: bool = False
 
     def __post_init__(self):
         from scipy.spatial import cKDTree
@@ -118,17 +129,31 @@ class DicField:
             object.__setattr__(self, key, value)
         object.__setattr__(self, "split_stage", split)
         object.__setattr__(self, "_tree", cKDTree(centres))
+        flowing = np.ones(n + 1, bool) if self.outside_flowing is None else np.asarray(self.outside_flowing, bool)
+        if flowing.shape != (n + 1,):
+            raise ValueError(f"{name}: outside_flowing must have shape ({n + 1},)")
+        object.__setattr__(self, "outside_flowing", flowing)
         object.__setattr__(self, "_knots", self._knot_gamma())
+        held = self._knot_gamma()
+        for k in range(max(split, 1), n + 1):
+            if not flowing[k] and flowing[k - 1]:
+                held[k] = self.gamma[k - 1]
+        object.__setattr__(self, "_knots_outside", held)
+        object.__setattr__(self, "_steps", {})
+        if self.predict and self.drive != "global":
+            raise ValueError(f"{name}: predict needs the global drive")
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
-    def from_analysis(cls, a, frame: str = "specimen", drive: Drive = "global") -> "DicField":
+    def from_analysis(cls, a, frame: str = "specimen", drive: Drive = "global",
+                      predict: bool = False) -> "DicField":
         """From a :class:`~granular_ms.dic.analysis.DicAnalysis` in memory."""
         centres = a.specimen.to_local(a.centres) if _frame(frame) == "specimen" else a.centres
         return cls(centres, a.in_band, a.eps_s_global, a.beta_all, a.beta_band, a.beta_outside,
                    float(a.mu_cv), int(a.peak_stage), drive=drive, source="analysis in memory",
                    last_elastic=int(a.calibration.last_elastic_stage),
-                   split_stage=int(a.split_stage))
+                   split_stage=int(a.split_stage), outside_flowing=a.outside_flowing,
+                   predict=predict)
 
     @classmethod
     def from_directory(cls, path: str | Path, frame: str = "specimen",
@@ -165,7 +190,8 @@ class DicField:
                    band["beta_all"][order], band["beta_band"][order], band["beta_outside"][order],
                    float(cal["mu_cv"]), int(cal["peak_stage"]), drive=drive, source=str(path),
                    last_elastic=int(cal.get("last_elastic_stage", 0)),
-                   split_stage=cal.get("split_stage"))
+                   split_stage=cal.get("split_stage"),
+                   outside_flowing=band["outside_flowing"][order] > 0.5 if "outside_flowing" in band else None)
 
     # -- the PIV field ----------------------------------------------------------------------
     def _knot_gamma(self) -> np.ndarray:
@@ -179,9 +205,10 @@ class DicField:
         """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``."""
         values = getattr(self, name).copy()
         values[: self.last_elastic + 1] = 0.0
+        knots = self._knots_outside if name == "beta_outside" else self._knots
         # knots must increase: drop a stage whose increment has no shear at all
-        keep = np.concatenate([[True], np.diff(self._knots) > 0])
-        return np.interp(np.asarray(gamma, float), self._knots[keep], values[keep])
+        keep = np.concatenate([[True], np.diff(knots) > 0])
+        return np.interp(np.asarray(gamma, float), knots[keep], values[keep])
 
     def stage_of(self, gamma: np.ndarray) -> np.ndarray:
         """DIC stage whose increment (γ_{k−1}, γ_k] holds ``gamma`` (clipped to 1..N)."""
@@ -193,8 +220,18 @@ class DicField:
         _, idx = self._tree.query(np.asarray(points, float))
         return self.in_band[idx]
 
+    def _predicted(self, query: PointQuery) -> float:
+        """Mid-step γ from this step's start and the previous step's (see ``predict``)."""
+        g = float(query.global_gamma)
+        self._steps[int(query.stage)] = g
+        previous = self._steps.get(int(query.stage) - 1)
+        return g if previous is None else g + 0.5 * max(g - previous, 0.0)
+
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
-        g = driving_gamma(self, query)
+        if self.predict:
+            g = np.full(len(query.gamma), self._predicted(query))
+        else:
+            g = driving_gamma(self, query)
         band = self.band_of(query.points)
         beta = np.where(band, self.curve("beta_band", g), self.curve("beta_outside", g))
         return beta + self.mu_cv, beta

@@ -60,15 +60,16 @@ class ExperimentConfig:
     """Settings of the experiment multiscale demo (SI units).
 
     ``data`` is a DIC data set directory, or None for the manufactured one (``spacing`` voxels
-    between DIC nodes, ``seed``); the rest set the analysis, the mesh and the comparison (see
-    the module docstring).
+    between DIC nodes, ``seed``); the rest set the analysis (None: found on the data or read
+    from its dic.json), the mesh (``mesh_size`` in m, default the specimen's diameter over
+    ``mesh_divisions``) and the comparison (see the module docstring).
     """
 
     data: str | None = None
     spacing: int = 50
     seed: int = 0
     threshold: float = 0.15
-    poisson: float = 0.3
+    poisson: float | None = None
     central: float | None = None
     elastic_stages: int | None = None
     mu_cv: float | None = None
@@ -76,7 +77,8 @@ class ExperimentConfig:
     displacements: str | None = None
     confining: float | None = None
     mesh: str = "cylinder"
-    mesh_size: float = 0.002
+    mesh_size: float | None = None
+    mesh_divisions: float = 5.5
     cell: str = "tetrahedron"
     steps_per_stage: int = 4
     map_stage: int = 7
@@ -114,8 +116,8 @@ def hostun_spec(spacing: int = 50, seed: int = 0):
     return Spec(diameter=0.011, height=0.022, confining=100e3, young=6.76e6, poisson=0.3,
                 mu_cv=1.5, elastic_stages=2, hardening_stages=2, hardening_increment=-0.025,
                 band_stages=4, band_increment=0.05, band_dip=65.0, band_thickness=0.003,
-                beta_gamma=(0.0, 0.05, 0.076, 0.095, 0.115, 0.16, 0.21, 0.3),
-                beta_values=(0.0, 0.1, 0.33, 0.12, 0.065, 0.035, 0.012, 0.0),
+                beta_gamma=(0.0, 0.048, 0.058, 0.1, 0.15, 0.2, 0.25),
+                beta_values=(0.0, 0.33, 0.08, 0.06, 0.035, 0.015, 0.0),
                 band_load="slab", spacing=int(spacing), seed=int(seed))
 
 
@@ -184,7 +186,7 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     from granular_ms.providers.dic import DicField
 
     t0 = time.perf_counter()
-    field = DicField.from_analysis(a)
+    field = DicField.from_analysis(a, predict=True)
     strains = stage_axial_strains(a)
     sched = schedule(strains, cfg.steps_per_stage)
     confining = a.options.confining
@@ -195,7 +197,8 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     if cfg.mesh == "dic-bricks":
         tagged = meshes.dic_bricks(comm, a.specimen.to_local(a.centres))
     else:
-        tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, cfg.mesh_size, cfg.cell)
+        size = cfg.mesh_size if cfg.mesh_size is not None else a.specimen.diameter / cfg.mesh_divisions
+        tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell)
     solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
                             SolverOptions(linear=cfg.linear_solver))
     map_stage = min(int(cfg.map_stage), a.num_stages)
