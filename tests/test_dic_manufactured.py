@@ -90,7 +90,8 @@ def test_load_curve_calibration(manufactured, analysed):
     root, truth = manufactured
     a = analysed[None]
     c = a.calibration
-    assert c.mu_cv == pytest.approx(truth["mu_cv"], rel=1e-3)
+    assert c.mu_cv_elastic_end == pytest.approx(truth["mu_cv"], rel=1e-3)
+    assert c.mu_cv == pytest.approx(truth["mu_cv"], abs=0.005)  # Eq. 2.16 on noisy DIC beta
     # G, K measured on the elastic stages with the DIC (noise 0.02 voxel over 50 voxels)
     assert c.shear_modulus == pytest.approx(truth["shear_modulus"], rel=3e-3)
     assert c.poisson == pytest.approx(truth["poisson"], abs=3e-3)
@@ -102,7 +103,7 @@ def test_load_curve_calibration(manufactured, analysed):
     assert a.critical_stage == truth["critical_stage"]
     # the paper's choice: μ_cv from -q/p at the onset (p = -σ_c - q/3)
     assert c.onset_q == pytest.approx(truth["onset_q"], rel=1e-3)
-    assert c.mu_cv == pytest.approx(-c.onset_q / c.onset_p)
+    assert c.mu_cv_elastic_end == pytest.approx(-c.onset_q / c.onset_p)
 
 
 def test_cropping_drops_bad_nodes_and_the_spurious_boundary(manufactured, analysed):
@@ -128,7 +129,7 @@ def test_cropping_drops_bad_nodes_and_the_spurious_boundary(manufactured, analys
 
 
 def test_total_fields_and_another_band_orientation(tmp_path):
-    spec = Spec(displacements="total", band_dip=55.0, band_azimuth=40.0, seed=3)
+    spec = Spec(displacements="total", band_dip=66.0, band_azimuth=140.0, seed=3)
     truth = synthesize(tmp_path / "total", spec)
     assert json.loads((tmp_path / "total" / "dic.json").read_text())["displacements"] == "total"
     a = analyse_dataset(open_dataset(tmp_path / "total"))

@@ -1,5 +1,6 @@
-"""The ``dic`` provider: homogeneous before the peak stage, band/outside by location after it,
-μ = β + μ_cv; from files or in memory; and driving a continuum triaxial run."""
+"""The ``dic`` provider: continuous β(γ) through the stage values, homogeneous before the
+localisation stage, band/outside by location from it on, μ = β + μ_cv; from files or in
+memory; and driving a continuum triaxial run."""
 
 import json
 
@@ -25,10 +26,10 @@ def _field(**kw):
     return DicField(**args)
 
 
-def _query(points, global_gamma, gamma=None):
+def _query(points, global_gamma, gamma=None, stage=1):
     points = np.asarray(points, float)
     g = np.zeros(len(points)) if gamma is None else np.asarray(gamma, float)
-    return PointQuery(points, points, g, global_gamma, 1, np.array([[-1, -1, 0], [1, 1, 0.02]]))
+    return PointQuery(points, points, g, global_gamma, stage, np.array([[-1, -1, 0], [1, 1, 0.02]]))
 
 
 def test_stage_lookup_by_increment():
@@ -40,20 +41,22 @@ def test_stage_lookup_by_increment():
 def test_homogeneous_before_the_peak_split_after():
     f = _field()
     pts = [[0.0, 0.0, 0.004], [0.001, 0.0, 0.014], [0.0, 0.0, 0.0]]
-    mu, beta = f(_query(pts, 0.015))  # stage 2 = peak stage: everybody the same
-    assert beta.tolist() == [0.3, 0.3, 0.3]
+    mu, beta = f(_query(pts, 0.015))  # within stage 2, before the split: everybody the same
+    assert beta == pytest.approx([0.15, 0.15, 0.15])
+    mu, beta = f(_query(pts, 0.02))  # the end of stage 2, the peak stage
+    assert beta == pytest.approx([0.3, 0.3, 0.3])
     assert np.allclose(mu, beta + 1.2)
-    mu, beta = f(_query(pts, 0.03))  # stage 3: nearest element decides
-    assert beta.tolist() == [0.3, 0.25, 0.3]
+    mu, beta = f(_query(pts, 0.03))  # within stage 3: the nearest element decides the curve
+    assert beta == pytest.approx([0.3, 0.275, 0.3])
     assert np.allclose(mu, beta + 1.2)
     _, beta = f(_query(pts, 0.5))  # beyond the last stage: held (critical state in the band)
-    assert beta.tolist() == [0.3, 0.0, 0.3]
+    assert beta == pytest.approx([0.3, 0.0, 0.3])
 
 
 def test_local_drive_uses_each_points_gamma():
     f = _field(drive="local")
-    _, beta = f(_query([[0, 0, 0.015], [0, 0, 0.015]], 0.0, gamma=[0.015, 0.06]))
-    assert beta.tolist() == [0.3, 0.0]
+    _, beta = f(_query([[0, 0, 0.015], [0, 0, 0.015]], 0.0, gamma=[0.02, 0.06]))
+    assert beta == pytest.approx([0.3, 0.125])
 
 
 def test_undefined_values_hold_the_previous_stage(caplog):
@@ -149,21 +152,32 @@ def test_beta_is_continuous_in_gamma_and_passes_through_the_stage_values(analysi
     f = DicField.from_analysis(a)
     g = a.eps_s_global
     last_el = a.calibration.last_elastic_stage
-    # zero through the elastic stages, each plastic stage's value at its increment's mid-point
+    # zero through the elastic stages, each plastic stage's value at the stage's gamma
     assert np.all(f.curve("beta_all", np.linspace(0, g[last_el], 7)) == 0.0)
     for k in range(last_el + 1, a.num_stages + 1):
-        mid = 0.5 * (g[k - 1] + g[k])
         for name in ("beta_all", "beta_band", "beta_outside"):
-            assert f.curve(name, mid) == pytest.approx(getattr(f, name)[k], abs=1e-12)
+            assert f.curve(name, g[k]) == pytest.approx(getattr(f, name)[k], abs=1e-12)
     # no plateaus: within a plastic stage beta takes as many values as it is sampled at
     k = last_el + 2
     inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
     assert np.unique(f.curve("beta_band", inside)).size == inside.size
     # no jump anywhere: the largest change between neighbouring samples shrinks with the step
     fine = np.linspace(0, g[-1], 20001)
-    jump = np.abs(np.diff(f.curve("beta_band", fine))).max()
-    assert jump < 1e-3
+    assert np.abs(np.diff(f.curve("beta_band", fine))).max() < 1e-3
     # before the localisation stage the band follows the homogeneous curve
-    pre = np.linspace(0, 0.5 * (g[a.split_stage - 2] + g[a.split_stage - 1]), 50)
+    pre = np.linspace(0, g[a.split_stage - 1], 50)
     assert np.allclose(f.curve("beta_band", pre), f.curve("beta_all", pre))
     assert np.allclose(f.curve("beta_outside", pre), f.curve("beta_all", pre))
+
+
+def test_predicted_mid_step_lookup(analysis_dir):
+    out, a, truth = analysis_dir
+    f = DicField.from_analysis(a, predict=True)
+    pts = np.zeros((3, 3))
+    g = a.eps_s_global
+    g1, g2 = g[3], g[3] + 0.004
+    f(_query(pts, g1, stage=5))
+    mu, beta = f(_query(pts, g2, stage=6))
+    assert beta == pytest.approx(f.curve("beta_all", g2 + 0.002) * np.ones(3))
+    with pytest.raises(ValueError, match="global"):
+        DicField.from_analysis(a, drive="local", predict=True)

@@ -22,8 +22,14 @@
    insensitive to the elements straddling the band edge (their interpolated strain mixes
    band and block kinematics) and to noisy elements; ``average="volume"`` takes the ratio of
    the volume-average plastic increments instead;
-8. μ_cv stays −q/p at the end of the elastic stages unless the first homogeneous plastic
-   stages are contractive: then it is −q/p where their β crosses zero (:func:`_contractive_onset`);
+8. μ_cv: by default (``mu_cv_rule="stress-dilatancy"``) Eq. 2.16 on the homogeneous plastic
+   stages, μ_cv = Σ w_k (−q_k/p_k − β_k)/Σ w_k with w_k their global plastic Δε_s (the stress
+   measured at a scan is on the cone of the increment that ends there); it is the paper's
+   −q/p at the end of the elastic stages when the first plastic stage starts at β = 0, and
+   differs when it is contractive (β < 0: the material yields at μ_cv + β < μ_cv). The
+   paper's value is always reported (``mu_cv_elastic_end``), used with
+   ``mu_cv_rule="elastic-end"`` or when no homogeneous plastic stage exists, and a warning
+   is raised when the two differ by more than 0.02;
 9. the PIV curves: β = 0 in the elastic stages and from the critical-state stage on (default:
    the last stage); before the localisation stage band and outside follow the homogeneous β
    of all kept elements; from it on the band follows its own curve and the outside its own
@@ -59,6 +65,7 @@ from granular_ms.dic.readers import read_field
 from granular_ms.dic.readers.base import NodeField
 from granular_ms.dic.readers.loadcurve import LoadCurve
 from granular_ms.dic.readers.loadcurve import read as read_load_curve
+from granular_ms import tensors
 from granular_ms.pivs import PivHistory
 
 log = logging.getLogger(__name__)
@@ -91,6 +98,7 @@ class Options:
             median of the elements' plastic β, or ``"volume"``, Δε̄_v^p/Δε̄_s^p of the
             volume-average plastic increment (see the module docstring).
         localisation_ratio: see :mod:`granular_ms.dic.plastic`.
+        mu_cv_rule: ``"stress-dilatancy"`` (default) or ``"elastic-end"`` (module docstring).
         outside_flow: the outside flows when its median plastic Δε_s is at least this
             fraction of its median Δε_s.
     """
@@ -110,6 +118,7 @@ class Options:
     min_shear: float = 1e-9
     average: str = "median"
     localisation_ratio: float = plastic_mod.LOCALISATION_RATIO
+    mu_cv_rule: str = "stress-dilatancy"
     outside_flow: float = 0.1
 
 
@@ -234,7 +243,9 @@ class DicAnalysis:
         return {
             "mu_cv": c.mu_cv,
             "mu_cv_source": c.mu_cv_source,
-            "mu_cv_elastic_end": -c.onset_q / c.onset_p if c.onset_p else None,
+            "mu_cv_elastic_end": c.mu_cv_elastic_end,
+            "mu_cv_stress_dilatancy": c.mu_cv_stress_dilatancy,
+            "homogeneous_stages": list(c.homogeneous_stages),
             "shear_modulus": c.shear_modulus,
             "young_modulus": c.young_modulus,
             "bulk_modulus": c.bulk_modulus,
@@ -309,41 +320,45 @@ def analyse_dataset(dataset: Dataset, **options) -> DicAnalysis:
 
 
 
-def _contractive_onset(cal, curve, rows, beta, split, options):
-    """μ_cv where β crosses zero when the first plastic stages are contractive.
+MU_CV_RULES = ("stress-dilatancy", "elastic-end")
 
-    The paper's rule takes μ_cv = −q/p at the end of the elastic stages, where β = 0 is
-    assumed. When the first homogeneous plastic stage is contractive (plastic β < 0), β = 0
-    is reached later, and by (2.16) −q/p there is μ_cv: the stress of stage k is on the cone
-    of the increment ending at k, so −q/p is interpolated linearly between the two stages
-    whose β brackets zero. Kept as the paper's value when β ≥ 0 from the start or when no
-    homogeneous stage crosses zero (then with a warning).
-    """
+
+def _mu_cv(cal, curve, rows, beta, plastic_shear, split, options):
+    """μ_cv by the rule ``options.mu_cv_rule`` (see the module docstring); the calibration
+    with μ_cv, its source and both estimates set."""
     import dataclasses
 
+    elastic_end = cal.mu_cv if options.mu_cv is None else -cal.onset_q / cal.onset_p
+    homogeneous = [k for k in range(cal.last_elastic_stage + 1, split)
+                   if np.isfinite(beta[k]) and plastic_shear[k - 1] > 0]
+    fit = None
+    if homogeneous:
+        mu = np.array([-curve.q[rows[k]] / cal_p(curve, rows[k], options.confining) for k in homogeneous])
+        w = np.array([plastic_shear[k - 1] for k in homogeneous])
+        fit = float(np.sum(w * (mu - beta[homogeneous])) / np.sum(w))
+    extra = {"mu_cv_elastic_end": elastic_end, "mu_cv_stress_dilatancy": fit,
+             "homogeneous_stages": tuple(homogeneous)}
     if options.mu_cv is not None:
-        return cal
-    first = cal.last_elastic_stage + 1
-    homogeneous = [k for k in range(first, split) if np.isfinite(beta[k])]
-    if not homogeneous or beta[homogeneous[0]] >= 0:
-        return cal
-    mu = [-curve.q[rows[k]] / cal_p(curve, rows[k], options.confining) for k in range(len(rows))]
-    for k0, k1 in zip(homogeneous, homogeneous[1:]):
-        if beta[k0] < 0 <= beta[k1]:
-            t = -beta[k0] / (beta[k1] - beta[k0])
-            found = float(mu[k0] + t * (mu[k1] - mu[k0]))
-            reason = (f"-q/p where the plastic beta of the homogeneous stages crosses zero, "
-                      f"between stage {k0} (beta {beta[k0]:.3f}, -q/p {mu[k0]:.4f}) and stage "
-                      f"{k1} (beta {beta[k1]:.3f}, -q/p {mu[k1]:.4f}): the first plastic stages "
-                      f"are contractive, so -q/p = {cal.mu_cv:.4f} at the end of the elastic "
-                      "stages lies below mu_cv")
-            log.info("mu_cv = %.4f: %s", found, reason)
-            return dataclasses.replace(cal, mu_cv=found, mu_cv_source=reason)
-    warning = (f"the homogeneous plastic stages {homogeneous} are contractive and their beta "
-               f"never reaches zero; mu_cv = {cal.mu_cv:.4f} (-q/p at the end of the elastic "
-               "stages) is then a lower bound")
-    log.warning("CALIBRATION WARNING: %s", warning)
-    return dataclasses.replace(cal, warnings=cal.warnings + (warning,))
+        return dataclasses.replace(cal, **extra)
+    warnings = list(cal.warnings)
+    if options.mu_cv_rule == "stress-dilatancy" and fit is not None:
+        source = (f"-q/p - beta of the homogeneous plastic stages {homogeneous}, weighted by "
+                  f"their plastic shear (Eq. 2.16; -q/p at the end of the elastic stages is "
+                  f"{elastic_end:.4f})")
+        value = fit
+    else:
+        source = "-q/p at the end of the elastic stages"
+        value = elastic_end
+        if options.mu_cv_rule == "stress-dilatancy":
+            source += " (no homogeneous plastic stage for Eq. 2.16)"
+    if fit is not None and abs(fit - elastic_end) > 0.02:
+        warnings.append(f"mu_cv: -q/p at the end of the elastic stages is {elastic_end:.4f}, "
+                        f"-q/p - beta of the homogeneous plastic stages {fit:.4f}; "
+                        f"{'the first plastic stages are contractive' if fit > elastic_end else 'the material yields before beta reaches 0'}; "
+                        f"using {value:.4f} ({options.mu_cv_rule})")
+        log.warning("CALIBRATION WARNING: %s", warnings[-1])
+    log.info("mu_cv = %.4f: %s", value, source)
+    return dataclasses.replace(cal, mu_cv=value, mu_cv_source=source, warnings=tuple(warnings), **extra)
 
 
 def _finite(v):
@@ -376,6 +391,8 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
         raise DicError(f"analysis: kind must be 'incremental' or 'total', found {options.kind!r}")
     if options.average not in AVERAGES:
         raise DicError(f"analysis: average must be one of {AVERAGES}, found {options.average!r}")
+    if options.mu_cv_rule not in MU_CV_RULES:
+        raise DicError(f"analysis: mu_cv_rule must be one of {MU_CV_RULES}, found {options.mu_cv_rule!r}")
     if not options.localisation_ratio > 1:
         raise DicError(f"analysis: localisation_ratio must be > 1, found {options.localisation_ratio}")
     if not 0 < options.outside_flow < 1:
@@ -489,7 +506,11 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     flowing = np.zeros(n_st + 1, dtype=bool)
     flowing[1:] = (out_med_p >= options.outside_flow * out_med) & (out_med_p > 3.0 * noise)
 
-    cal = _contractive_onset(cal, curve, rows, raw["global"], split, options)
+    with np.errstate(all="ignore"):
+        w_shear = np.array([float(tensors.deviatoric_strain(
+            np.einsum("e,eij->ij", w_all, plastic_increment(k)))) for k in range(n_st)])
+    cal = _mu_cv(cal, curve, rows, raw["global"], w_shear, split, options)
+    warnings += [w for w in cal.warnings if w not in warnings]
     b_all = np.array(raw["global"], float)
     b_all[stages <= last_el] = 0.0
     if critical > 0:
@@ -529,6 +550,6 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
              "ends at %.4f; mu_cv = %.4f", int(in_band.sum()), ne, options.threshold,
              int(averaged.sum()), f", central {options.central}" if options.central is not None
              else "", a.split_reason(), b_out[-1], cal.mu_cv)
-    for w in warnings[len(cal.warnings):]:
+    for w in [w for w in warnings if w not in cal.warnings]:
         log.warning("DIC ANALYSIS WARNING: %s", w)
     return a

@@ -86,6 +86,9 @@ class CurveCalibration:
     margin: float | None
     reason: str
     warnings: tuple = field(default_factory=tuple)
+    mu_cv_elastic_end: float | None = None
+    mu_cv_stress_dilatancy: float | None = None
+    homogeneous_stages: tuple = ()
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -246,7 +249,7 @@ def calibrate(curve: LoadCurve, stages, *, confining: float | None = None,
         warnings.append(f"the elastic stages reach the peak stage {peak_stage}: no hardening "
                         "stage is left")
     nu_found = elastic.poisson
-    result = CurveCalibration(
+    result = CurveCalibration(mu_cv_elastic_end=found_mu_cv if np.isfinite(found_mu_cv) else None,
         young_modulus=elastic.young if elastic.method == "DIC" else young,
         shear_modulus=elastic.shear, bulk_modulus=elastic.bulk,
         poisson=float(nu_found), fit_records=fit_records, onset_record=int(curve.lines[row]),

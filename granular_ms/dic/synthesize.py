@@ -13,9 +13,9 @@ The manufactured test (tension positive, z axial, SI units):
    stage. β(γ_p) is the prescribed dilatancy curve, γ_p the accumulated Δε_s since the onset
    of plasticity (the end of the elastic stages). The increment is the elastic strain of the
    stress increment Δq plus a plastic strain Δλ (3s/(2q) + β δ/3) (the model's flow rule)
-   with β the curve's value at mid-increment (its mean rate); q at the end of the stage is the
-   homogeneous flow stress q = 3μσ_c/(3 − μ) of μ = μ_cv + β at the stage's end, the state a
-   model whose β follows the curve reaches there; the last one is the peak stage.
+   with β the curve's value at mid-increment; q at the end of the stage is the homogeneous flow
+   stress q = 3μσ_c/(3 − μ) of that increment's μ = μ_cv + β (the stress of a perfectly
+   plastic increment lies on the cone of its μ, Eq. 2.16); the last one is the peak stage.
 3. **localised stages** (``band_stages``): all further plastic deformation in a planar band of
    thickness t, normal n (dip ``band_dip`` of the plane from horizontal, dip direction
    ``band_azimuth`` from x), through the specimen centre. The block above slides by
@@ -27,8 +27,8 @@ The manufactured test (tension positive, z axial, SI units):
 
 The load q after a localised stage is, with ``band_load="slab"`` (default), the q at which the
 band flows (:func:`granular_ms.dic.slab.slab_q`: limit analysis of a weak slab of μ = μ_cv + β
-and dilatancy β, the band's at the end of the stage, at the band's dip, the blocks rigid),
-which is what a Drucker–Prager model with
+and dilatancy β of the increment, at the band's dip, the blocks rigid), which is what a
+Drucker–Prager model with
 these PIVs can carry; ``band_load="homogeneous"`` takes the homogeneous flow stress of the
 band's μ instead, which such a band cannot soften down to (docs/dic-calibration.md). Records
 between the stages: ``records_per_stage`` per stage interval (linear in the elastic part,
@@ -210,10 +210,10 @@ def plan(spec: Spec) -> tuple[list[_Stage], dict]:
     for _ in range(spec.hardening_stages):
         a = spec.hardening_increment
         beta, q = beta_at(gamma), q_prev
-        for _ in range(100):  # β at mid-increment and q at its end: a fixed point
+        for _ in range(100):  # β at mid-increment, and q its flow stress: a fixed point
             inc, dg = _hardening(spec, a, beta, q, q_prev)
             beta_new = beta_at(gamma + 0.5 * dg)
-            q_new = spec.q_of_mu(spec.mu_cv + beta_at(gamma + dg))
+            q_new = spec.q_of_mu(spec.mu_cv + beta_new)
             if abs(beta_new - beta) < 1e-14 and abs(q_new - q) < 1e-8:
                 break
             beta, q = beta_new, q_new
@@ -227,11 +227,9 @@ def plan(spec: Spec) -> tuple[list[_Stage], dict]:
     for k in range(spec.band_stages):
         des = spec.band_increment
         critical = k == spec.band_stages - 1
-        # the increment's β at its mid-point; the load at its end, with the β reached there
         beta = 0.0 if critical else beta_at(gamma + 0.5 * des)
-        beta_end = 0.0 if critical else beta_at(gamma + des)
-        q_hom = float(spec.q_of_mu(spec.mu_cv + beta_end))
-        q_slab = float(slab.slab_q(spec.mu_cv + beta_end, beta_end, spec.band_dip, spec.confining))
+        q_hom = float(spec.q_of_mu(spec.mu_cv + beta))
+        q_slab = float(slab.slab_q(spec.mu_cv + beta, beta, spec.band_dip, spec.confining))
         q = q_slab if spec.band_load == "slab" else q_hom
         dq = q - q_prev
         elastic = plastic_mod.elastic_increment(dq, -dq / 3.0, spec.shear, spec.bulk)

@@ -5,12 +5,10 @@ The field answers from what ``granular-ms dic analyse`` found (or a
 
 - the driving γ (by default the global accumulated deviatoric strain of the FE sample, matched
   with the DIC ``eps_s_global`` of ``band_beta.csv``) is looked up on **continuous** β(γ)
-  curves, piecewise linear through β = 0 at the ends of the elastic stages and through each
-  plastic stage's β at its increment's mid-point (γ_{k−1} + γ_k)/2 (the increment's β is its
-  mean rate), held beyond the last knot: μ and β change with every load step, not per stage;
-- where the outside stops flowing (elastic unloading after stage K, ``outside_flowing``), its
-  held value is reached at γ_K, the end of its last plastic stage, not at the next mid-point:
-  the block keeps the friction it had when it stopped;
+  curves, piecewise linear through β = 0 up to the end of the elastic stages and through each
+  plastic stage's β at the stage's γ_k (the stress measured at a scan is on the cone of the
+  increment that ends there, μ_k = μ_cv + β_k, Eq. 2.16), held beyond the last stage: μ and β
+  change with every load step, not per stage;
 - a point whose nearest DIC element centre is a band element (of the whole specimen) follows
   the band curve ``beta_band``, any other point ``beta_outside``; both equal ``beta_all`` (the
   homogeneous response) before the localisation stage ``split_stage``, so the split is
@@ -134,11 +132,6 @@ class DicField:
             raise ValueError(f"{name}: outside_flowing must have shape ({n + 1},)")
         object.__setattr__(self, "outside_flowing", flowing)
         object.__setattr__(self, "_knots", self._knot_gamma())
-        held = self._knot_gamma()
-        for k in range(max(split, 1), n + 1):
-            if not flowing[k] and flowing[k - 1]:
-                held[k] = self.gamma[k - 1]
-        object.__setattr__(self, "_knots_outside", held)
         object.__setattr__(self, "_steps", {})
         if self.predict and self.drive != "global":
             raise ValueError(f"{name}: predict needs the global drive")
@@ -196,16 +189,13 @@ class DicField:
     # -- the PIV field ----------------------------------------------------------------------
     def _knot_gamma(self) -> np.ndarray:
         """γ of the curve knots, one per stage 0..N (module docstring)."""
-        g = self.gamma
-        knots = np.concatenate([[g[0]], 0.5 * (g[:-1] + g[1:])])
-        knots[: self.last_elastic + 1] = g[: self.last_elastic + 1]
-        return knots
+        return self.gamma.copy()
 
     def curve(self, name: str, gamma: np.ndarray) -> np.ndarray:
         """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``."""
         values = getattr(self, name).copy()
         values[: self.last_elastic + 1] = 0.0
-        knots = self._knots_outside if name == "beta_outside" else self._knots
+        knots = self._knots
         # knots must increase: drop a stage whose increment has no shear at all
         keep = np.concatenate([[True], np.diff(knots) > 0])
         return np.interp(np.asarray(gamma, float), knots[keep], values[keep])
