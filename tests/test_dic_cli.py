@@ -45,9 +45,12 @@ def test_synthesize_then_analyse(dataset, tmp_path, capsys):
     cal = json.loads((out / "calibration.json").read_text())
     for key in ("mu_cv", "shear_modulus", "poisson", "dropped_nodes", "band_elements"):
         assert key in cal
-    assert cal["mu_cv"] == pytest.approx(truth["mu_cv"], rel=1e-3)
-    assert cal["shear_modulus"] == pytest.approx(truth["shear_modulus"], rel=1e-6)
-    assert cal["poisson"] == 0.3
+    assert cal["mu_cv_elastic_end"] == pytest.approx(truth["mu_cv"], rel=1e-3)
+    assert cal["mu_cv"] == pytest.approx(truth["mu_cv"], abs=0.005)
+    # measured on the elastic stages with the (noisy) DIC strain
+    assert cal["shear_modulus"] == pytest.approx(truth["shear_modulus"], rel=3e-3)
+    assert cal["poisson"] == pytest.approx(0.3, abs=3e-3)
+    assert "stage 2 is the last elastic stage" in cal["elastic_stages"]["reason"]
     assert cal["dropped_nodes"] == truth["nodes"]["outside"] + truth["nodes"]["bad_inside"]
     assert cal["band_elements"] == int(cols["in_band"].sum())
     assert (out / "dic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

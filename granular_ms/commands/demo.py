@@ -137,7 +137,10 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--elastic-stages", type=int, default=d.elastic_stages,
                    help="impose the elastic stages 1..N (default: found on the load curve)")
     p.add_argument("--mu-cv", type=float, default=d.mu_cv,
-                   help="impose mu_cv (default: -q/p at the end of the elastic stages)")
+                   help="impose mu_cv (default: found by --mu-cv-rule)")
+    p.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"), default=d.mu_cv_rule,
+                   help="mu_cv from -q/p - beta of the homogeneous plastic stages, or -q/p at the "
+                   f"end of the elastic stages (the paper's) (default {d.mu_cv_rule})")
     p.add_argument("--voxel-size", type=float, default=d.voxel_size,
                    help="m per voxel of spam / TomoWarp2 fields (default: dic.json)")
     p.add_argument("--displacements", choices=("incremental", "total"), default=d.displacements,
@@ -158,6 +161,7 @@ def experiment_config(args):
                             cell=args.cell, steps_per_stage=args.steps_per_stage,
                             threshold=args.threshold, poisson=args.poisson, central=args.central,
                             elastic_stages=args.elastic_stages, mu_cv=args.mu_cv,
+                            mu_cv_rule=args.mu_cv_rule,
                             voxel_size=args.voxel_size, displacements=args.displacements,
                             confining=args.confining, spacing=args.spacing, seed=args.seed,
                             linear_solver=args.linear_solver)

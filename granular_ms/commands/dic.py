@@ -114,10 +114,19 @@ def register(sub) -> None:
                    help="band: look only in the central region (fraction F of radius and height)")
     a.add_argument("--average", choices=("median", "volume"), default="median",
                    help="region beta from the element median (default) or the volume-average increment")
-    a.add_argument("--poisson", type=float, default=0.3, help="assumed Poisson's ratio (default 0.3)")
+    a.add_argument("--poisson", type=float, default=None,
+                   help="assume this Poisson's ratio (default: G and K measured on the elastic "
+                   "stages with the DIC strain)")
+    a.add_argument("--dilatancy-tolerance", type=float, default=0.05,
+                   help="elastic stages: their global DIC dilatancy stays within this of stage "
+                   "1's (default 0.05)")
+    a.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"),
+                   default="stress-dilatancy",
+                   help="mu_cv from -q/p - beta of the homogeneous plastic stages (default) or "
+                   "-q/p at the end of the elastic stages (the paper's)")
     a.add_argument("--plastic-fraction", type=float, default=0.5,
-                   help="elastic stages: those whose axial strain increment the elastic line "
-                   "explains but for less than this fraction (default 0.5)")
+                   help="elastic stages without DIC strains: those whose axial strain increment "
+                   "the elastic line explains but for less than this fraction (default 0.5)")
     a.add_argument("--mu-cv", type=float, help="impose mu_cv instead of -q/p at the end of the "
                    "elastic stages")
     a.add_argument("--elastic-stages", type=int, help="impose the elastic stages 1..N")
@@ -199,6 +208,7 @@ def _analyse(args, comm, rank):
     a = analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
                         central=args.central, confining=args.confining, poisson=args.poisson,
                         plastic_fraction=args.plastic_fraction,
+                        dilatancy_tolerance=args.dilatancy_tolerance, mu_cv_rule=args.mu_cv_rule,
                         mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
                         critical_stage=args.critical_stage, average=args.average)
     out: Path = args.out
@@ -227,9 +237,11 @@ def _analyse(args, comm, rank):
               f"({a.cropping.report['dropped_nodes']} bad nodes), {int(a.in_band.sum())} in the band; "
               f"peak stage {c.peak_stage}, elastic stages 1..{c.last_elastic_stage}, band and "
               f"outside part at stage {a.split_stage}; mu_cv = {c.mu_cv:.4f}, "
-              f"G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:g}); beta outside ends at "
+              f"G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:.3f}); beta outside ends at "
               f"{a.beta_outside[-1]:.4f}")
         print(f"elastic stages: {c.reason}")
+        print(f"mu_cv: {c.mu_cv_source}")
+        print(f"band: {a.split_reason()}")
         for w in a.warnings:
             print(f"WARNING: {w}")
     return written

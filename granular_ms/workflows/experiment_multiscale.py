@@ -73,6 +73,7 @@ class ExperimentConfig:
     central: float | None = None
     elastic_stages: int | None = None
     mu_cv: float | None = None
+    mu_cv_rule: str = "stress-dilatancy"
     voxel_size: float | None = None
     displacements: str | None = None
     confining: float | None = None
@@ -146,7 +147,7 @@ def analyse(data: Path, cfg: ExperimentConfig):
                            confining=cfg.confining)
     return analyse_dataset(dataset, threshold=cfg.threshold, poisson=cfg.poisson,
                            central=cfg.central, elastic_stages=cfg.elastic_stages,
-                           mu_cv=cfg.mu_cv, confining=cfg.confining)
+                           mu_cv=cfg.mu_cv, mu_cv_rule=cfg.mu_cv_rule, confining=cfg.confining)
 
 
 def stage_axial_strains(a) -> np.ndarray:
