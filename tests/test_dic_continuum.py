@@ -120,3 +120,26 @@ def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
     assert split_calls >= 1, f"the run never went past the DIC peak (gamma {solver.global_gamma:.4f})"
     # the solver holds the split values of the last step at its quadrature points
     assert np.array_equal(solver.beta, field.calls[-1][2])
+
+
+def test_fig9_brick_mesh_on_the_dic_element_centroids(experiment):
+    from granular_ms.continuum import meshes
+
+    root, a = experiment
+    centres = a.specimen.to_local(a.centres)
+    tagged = meshes.dic_bricks(COMM, centres)
+    assert tagged.kind == "grid" and tagged.cell == "hexahedron"
+    x = tagged.mesh.geometry.x
+    # every FE node is a DIC element centroid of the cropped region
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(centres).query(x)
+    assert d.max() < 1e-9
+    nx, ny, nz = tagged.dimensions["nodes"]
+    assert nx == ny and nx >= 3 and nz >= 5
+    lo, hi = np.array(tagged.dimensions["origin"]), np.array(tagged.dimensions["origin"]) + tagged.dimensions["lengths"]
+    # centred on the axis, inside the specimen
+    assert abs(lo[0] + hi[0]) <= float(a.grid.spacing.max()) + 1e-12
+    assert np.hypot(hi[0], hi[1]) < a.specimen.radius
+    with pytest.raises(ValueError, match="element centres"):
+        meshes.dic_bricks(COMM, centres[:3])

@@ -52,7 +52,7 @@ def plot_analysis(a, path: str | Path, title: str | None = None) -> Path:
     fig = _figure(15.0, 4.6)
     ax_g, ax_b, ax_c, ax_q = fig.subplots(1, 4, width_ratios=[0.8, 0.8, 1.2, 1.2])
     near, s, z = section(a)
-    after = min(a.peak_stage + 1, a.num_stages)
+    after = min(a.split_stage, a.num_stages)
     size = 22.0
     sc = ax_g.scatter(1e3 * s[near], 1e3 * z[near], c=a.gamma[-1][near], s=size, marker="s",
                       cmap="viridis")
@@ -61,13 +61,13 @@ def plot_analysis(a, path: str | Path, title: str | None = None) -> Path:
     # β only where the element shears: elsewhere Δε_s is noise and so is the ratio
     es = a.eps_s[after - 1]
     shearing = es >= 0.1 * np.nanpercentile(es, 95)
-    beta = np.where(shearing, a.beta[after - 1], np.nan)[near]
+    beta = np.where(shearing, a.beta_plastic[after - 1], np.nan)[near]
     finite = beta[np.isfinite(beta)]
     lim = float(np.percentile(np.abs(finite), 98)) if finite.size else 1.0
     ax_b.scatter(1e3 * s[near], 1e3 * z[near], c="0.85", s=size, marker="s")
     sc = ax_b.scatter(1e3 * s[near], 1e3 * z[near], c=beta, s=size, marker="s", cmap="coolwarm",
                       vmin=-lim, vmax=lim)
-    fig.colorbar(sc, ax=ax_b, label=r"element $\beta = \Delta\varepsilon_v/\Delta\varepsilon_s$")
+    fig.colorbar(sc, ax=ax_b, label=r"element plastic $\beta = \Delta\varepsilon^p_v/\Delta\varepsilon^p_s$")
     ax_b.set_title(f"increment {after - 1}→{after} (grey: not shearing)", fontsize="small")
     for ax in (ax_g, ax_b):
         band = near & a.in_band

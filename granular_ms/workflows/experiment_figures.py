@@ -66,26 +66,30 @@ def plot_beta(a, path) -> Path:
     near, s, z = section(a)
     fig = _figure(10.5, 4.6)
     ax_m, ax_c = fig.subplots(1, 2, width_ratios=[0.7, 1.3])
-    k = min(a.peak_stage + 1, a.num_stages)
+    k = min(a.split_stage, a.num_stages)
     es = a.eps_s[k - 1]
     shearing = es >= 0.1 * np.nanpercentile(es, 95)
-    beta = np.where(shearing, a.beta[k - 1], np.nan)[near]
+    beta = np.where(shearing, a.beta_plastic[k - 1], np.nan)[near]
     finite = beta[np.isfinite(beta)]
     lim = float(np.percentile(np.abs(finite), 98)) if finite.size else 1.0
     ax_m.scatter(1e3 * s[near], 1e3 * z[near], c="0.85", s=MARKER, marker="s")
     sc = _map(ax_m, s[near], z[near], beta, cmap="coolwarm", vmin=-lim, vmax=lim)
-    fig.colorbar(sc, ax=ax_m, label=r"element $\beta = \Delta\varepsilon_v/\Delta\varepsilon_s$ (> 0 dilative)")
+    fig.colorbar(sc, ax=ax_m, label=r"element plastic $\beta = \Delta\varepsilon^p_v/\Delta\varepsilon^p_s$ (> 0 dilative)")
     ax_m.set_ylabel("height (mm)")
     ax_m.set_title(f"increment {k - 1}→{k} (grey: not shearing)", fontsize="small")
     g = 100 * a.eps_s_global
     ax_c.plot(g, a.beta_band, "o-", color="C3", label="band (used by the model)")
-    ax_c.plot(g, a.beta_outside, "s--", color="C0", label="outside the band (frozen after the peak)")
-    ax_c.plot(g, a.beta_measured["band"], "x", color="C3", alpha=0.6, label="band, measured")
+    ax_c.plot(g, a.beta_outside, "s--", color="C0", label="outside the band (keeps its friction once it unloads)")
+    ax_c.plot(g, a.beta_measured["band"], "x", color="C3", alpha=0.6, label="band, measured (plastic)")
+    ax_c.plot(g, a.beta_total["band"], "+", color="0.4", alpha=0.6, label="band, total increments")
     ax_c.axvline(g[a.peak_stage], color="0.5", lw=0.8, ls=":")
+    if a.split_stage <= a.num_stages:
+        ax_c.axvline(g[a.split_stage - 1], color="C2", lw=0.8, ls="--")
     ax_c.axhline(0.0, color="0.6", lw=0.6)
     ax_c.set_xlabel(r"global $\varepsilon_s$ (%)")
     ax_c.set_ylabel(r"dilatancy $\beta$ (> 0 dilative)")
-    ax_c.set_title(f"μ = β + μ_cv, μ_cv = {a.mu_cv:.3f}; dotted: peak stage {a.peak_stage}", fontsize="small")
+    ax_c.set_title(f"μ = β + μ_cv, μ_cv = {a.mu_cv:.3f}; dotted: peak stage {a.peak_stage}; "
+                   f"dashed: band forms (stage {a.split_stage})", fontsize="small")
     ax_c.legend(fontsize="x-small")
     ax_c.grid(True, lw=0.3, alpha=0.5)
     return _save(fig, path)
