@@ -170,7 +170,7 @@ def test_beta_is_continuous_in_gamma_and_passes_through_the_stage_values(analysi
     assert np.allclose(f.curve("beta_outside", pre), f.curve("beta_all", pre))
 
 
-def test_predicted_mid_step_lookup(analysis_dir):
+def test_predicted_end_of_step_lookup(analysis_dir):
     out, a, truth = analysis_dir
     f = DicField.from_analysis(a, predict=True)
     pts = np.zeros((3, 3))
@@ -178,6 +178,6 @@ def test_predicted_mid_step_lookup(analysis_dir):
     g1, g2 = g[3], g[3] + 0.004
     f(_query(pts, g1, stage=5))
     mu, beta = f(_query(pts, g2, stage=6))
-    assert beta == pytest.approx(f.curve("beta_all", g2 + 0.002) * np.ones(3))
+    assert beta == pytest.approx(f.curve("beta_all", g2 + 0.004) * np.ones(3))
     with pytest.raises(ValueError, match="global"):
         DicField.from_analysis(a, drive="local", predict=True)

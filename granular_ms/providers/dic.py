@@ -67,11 +67,12 @@ class DicField:
         split_stage: the localisation stage (default ``peak_stage + 1``): before it band and
             outside follow ``beta_all``.
         outside_flowing: ``(N + 1,)`` whether the outside flows at each stage (default: all).
-        predict: look the curves up at the predicted mid-step γ, γ + ½(γ − γ_prev), γ_prev the
-            driving γ of the previous load step: the PIVs are frozen over a step, and the
-            mid-step value (a midpoint rule) does not lag the curves by a step the way the
-            start-of-step value does. Global drive only; the field then remembers the γ of
-            the last step it was asked about (one field per run).
+        predict: look the curves up at the predicted end-of-step γ, γ + (γ − γ_prev), γ_prev
+            the driving γ of the previous load step: the PIVs are frozen over a step, and the
+            stress at the end of a perfectly plastic step lies on the cone of the step's μ, as
+            the stress measured at a scan lies on the cone of the increment ending there; the
+            start-of-step value would lag the curves by a step. Global drive only; the field
+            then remembers the γ of the last step it was asked about (one field per run).
     """
 
     centres: np.ndarray
@@ -211,11 +212,11 @@ class DicField:
         return self.in_band[idx]
 
     def _predicted(self, query: PointQuery) -> float:
-        """Mid-step γ from this step's start and the previous step's (see ``predict``)."""
+        """End-of-step γ from this step's start and the previous step's (see ``predict``)."""
         g = float(query.global_gamma)
         self._steps[int(query.stage)] = g
         previous = self._steps.get(int(query.stage) - 1)
-        return g if previous is None else g + 0.5 * max(g - previous, 0.0)
+        return g if previous is None else g + max(g - previous, 0.0)
 
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
         if self.predict:

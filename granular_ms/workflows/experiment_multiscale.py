@@ -51,6 +51,8 @@ log = logging.getLogger(__name__)
 
 #: The FE meshes: the gmsh cylinder, or bricks on the DIC element centroids (the paper's Fig. 9).
 MESHES = ("cylinder", "dic-bricks")
+#: What drives the PIV look-up: the γ of the DIC's measured region, or of the whole sample.
+DRIVES = ("measured-region", "sample")
 #: A model q below this fraction of the measured one at a stage is flagged.
 LOW_Q_FRACTION = 0.5
 
@@ -77,6 +79,7 @@ class ExperimentConfig:
     voxel_size: float | None = None
     displacements: str | None = None
     confining: float | None = None
+    drive: str = "sample"
     mesh: str = "cylinder"
     mesh_size: float | None = None
     mesh_divisions: float = 5.5
@@ -86,6 +89,8 @@ class ExperimentConfig:
     linear_solver: str = "mumps"
 
     def __post_init__(self):
+        if self.drive not in DRIVES:
+            raise ValueError(f"experiment multiscale: drive must be one of {DRIVES}, found {self.drive!r}")
         if self.mesh not in MESHES:
             raise ValueError(f"experiment multiscale: mesh must be one of {MESHES}, found {self.mesh!r}")
         if int(self.steps_per_stage) < 1:
@@ -166,6 +171,37 @@ def schedule(stage_strains: np.ndarray, steps_per_stage: int) -> np.ndarray:
     return out
 
 
+class MeasuredRegionDrive:
+    """The PIV field driven by the accumulated γ of the region the DIC measures.
+
+    The DIC's global ε_s is the average over its cropped elements, where a band fills a larger
+    share than in the whole specimen (default set: 41 % of the cropped elements against about a
+    third of the cylinder); the model's whole-sample γ then runs behind the curves' γ once the
+    band forms. This wrapper hands the field, as the global γ, the mean accumulated γ of the
+    quadrature points within half an element diagonal of a DIC element centre (summed over all
+    ranks, so the result does not depend on their number).
+    """
+
+    def __init__(self, field, centres, reach: float, comm):
+        from scipy.spatial import cKDTree
+
+        self.field, self.comm, self.reach = field, comm, float(reach)
+        self.drive = field.drive
+        self._tree = cKDTree(np.asarray(centres, float))
+        self._inside = None
+
+    def __call__(self, query):
+        import dataclasses as dc
+
+        if self._inside is None or self._inside.size != len(query.gamma):
+            d, _ = self._tree.query(np.asarray(query.points, float))
+            self._inside = d <= self.reach
+        sums = np.array([float(np.sum(query.gamma[self._inside])), float(self._inside.sum())])
+        sums = self.comm.allreduce(sums)
+        g = sums[0] / sums[1] if sums[1] > 0 else float(query.global_gamma)
+        return self.field(dc.replace(query, global_gamma=g))
+
+
 class StageRecorder:
     """Solver writer: the global γ after every step, and the point γ at one step (rank-local)."""
 
@@ -189,6 +225,9 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
 
     t0 = time.perf_counter()
     field = DicField.from_analysis(a, predict=True)
+    if cfg.drive == "measured-region":
+        field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
+                                    0.5 * float(np.linalg.norm(a.grid.spacing)), comm)
     strains = stage_axial_strains(a)
     sched = schedule(strains, cfg.steps_per_stage)
     confining = a.options.confining
