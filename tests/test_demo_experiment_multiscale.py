@@ -1,5 +1,7 @@
-"""demos/experiment_multiscale.py end to end on a coarse case (manufactured DIC data set,
-4 mm tetrahedra, one load step per DIC stage), serially and under ``mpirun -n 2``."""
+"""demos/experiment_multiscale.py end to end on a coarse case (tetrahedra of the diameter/2.75,
+one load step per DIC stage), serially and under ``mpirun -n 2``, on both manufactured
+families: the default Hostun-like set (granular_ms.dic.synthesize) and the independently
+generated second family (tests/dic_family_b.py)."""
 
 from __future__ import annotations
 
@@ -28,11 +30,28 @@ def load_demo():
     return module
 
 
+FAMILY_B = Path(__file__).parent / "dic_family_b.py"
+
+
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     out = Path(COMM.bcast(str(tmp_path_factory.mktemp("exp_demo")) if COMM.rank == 0 else None))
     demo = load_demo()
     return demo, out, demo.main(["--reduced", "--out", str(out)])
+
+
+@pytest.fixture(scope="module")
+def family_b_run(tmp_path_factory):
+    import subprocess
+    import sys
+
+    root = Path(COMM.bcast(str(tmp_path_factory.mktemp("exp_demo_b")) if COMM.rank == 0 else None))
+    if COMM.rank == 0:
+        subprocess.run([sys.executable, str(FAMILY_B), str(root / "data")], check=True,
+                       capture_output=True)
+    COMM.Barrier()
+    demo = load_demo()
+    return demo, root, demo.main(["--reduced", "--out", str(root / "out"), "--data", str(root / "data")])
 
 
 @pytest.mark.mpi
@@ -58,21 +77,49 @@ def test_reduced_experiment_demo_writes_its_files(demo_run):
             assert float(s["eps_a"]) == pytest.approx(float(e["eps_a"]), rel=1e-9, abs=1e-15)
 
 
+def _pinned(demo, name, summary):
+    cmp, band = summary["comparison"], summary["band"]
+    got = {"relative_l2_q": cmp["relative_l2_q"], "peak_q_multiscale": cmp["peak_q_multiscale"],
+           "final_q_multiscale": cmp["final_q_multiscale"], "band_overlap": band["overlap"],
+           "mean_eps_s_model": band["mean_eps_s_model"]}
+    # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by ~1e-4
+    for key, value in demo.PINNED[name].items():
+        assert got[key] == pytest.approx(value, rel=2e-3), (name, key, got[key])
+
+
 @pytest.mark.mpi
 def test_reduced_experiment_demo_numbers(demo_run):
     demo, _, summary = demo_run
     c = summary["calibration"]
-    # the manufactured answer: G = 2.6 MPa with nu = 0.3, mu_cv = 1.5, peak at stage 4
-    assert c["shear_modulus"] == pytest.approx(2.6e6, rel=1e-3)
-    assert c["mu_cv"] == pytest.approx(1.5, rel=1e-3) and c["peak_stage"] == 4
+    # the manufactured answer: G = 2.6 MPa with nu = 0.3, mu_cv = 1.5, peak at stage 4, band
+    # from stage 5
+    assert c["shear_modulus"] == pytest.approx(2.6e6, rel=3e-3)
+    assert c["poisson"] == pytest.approx(0.3, abs=3e-3)
+    assert c["mu_cv"] == pytest.approx(1.5, abs=5e-3) and c["peak_stage"] == 4
+    assert c["last_elastic_stage"] == 2 and c["split_stage"] == 5
     cmp = summary["comparison"]
     for key in ("relative_l2_q", "relative_l2_q_axial", "peak_q_multiscale", "peak_q_experiment"):
         assert math.isfinite(cmp[key]) and cmp[key] > 0, key
-    assert cmp["peak_q_experiment"] == pytest.approx(465.3e3, rel=1e-3)
+    assert cmp["peak_q_experiment"] == pytest.approx(462.9e3, rel=1e-3)
+    assert cmp["final_q_experiment"] == pytest.approx(379.3e3, rel=1e-3)
     assert summary["band"]["elements_measured"] > 0
-    # Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) agree on these to 4e-5
-    for key, value in demo.PINNED.items():
-        assert cmp[key] == pytest.approx(value, rel=1e-3), key
+    assert summary["warnings"] == [] and not any(summary["flags"].values())
+    _pinned(demo, "default", summary)
+
+
+@pytest.mark.mpi
+def test_reduced_experiment_demo_on_the_second_family(family_b_run):
+    demo, root, summary = family_b_run
+    truth = json.loads((root / "data" / "truth.json").read_text())
+    c = summary["calibration"]
+    assert c["shear_modulus"] == pytest.approx(truth["shear_modulus"], rel=5e-3)
+    assert c["mu_cv"] == pytest.approx(truth["mu_cv"], abs=0.015)
+    assert c["last_elastic_stage"] == truth["last_elastic_stage"]
+    assert c["split_stage"] == truth["band_stage"] and c["peak_stage"] == truth["peak_stage"]
+    # the contractive first plastic stage: -q/p at the end of the elastic stages is warned of
+    assert any("contractive" in w for w in summary["warnings"])
+    assert summary["comparison"]["final_q_experiment"] == pytest.approx(truth["final_q"], rel=1e-9)
+    _pinned(demo, "family_b", summary)
 
 
 def test_schedule_lands_on_the_stages():

@@ -86,7 +86,8 @@ def test_second_family(family_b):
         assert a.beta_total["global"][k] < -0.4
     # the outside flows up to the peak and then keeps its peak friction
     assert list(np.flatnonzero(a.outside_flowing)) == [3, 4, 5, 6]
-    assert a.beta_outside[7] + c.mu_cv == pytest.approx(stages[6]["outside_mu"], rel=1e-9)
+    # (the load curve holds q to 0.1 Pa)
+    assert a.beta_outside[7] + c.mu_cv == pytest.approx(stages[6]["outside_mu"], rel=1e-6)
     for k in (6, 7):
         assert a.beta_band[k] == pytest.approx(stages[k]["band_beta"], abs=0.03)
 
