@@ -227,24 +227,22 @@ def solve_band(q: float, shear: float, outside_plastic: np.ndarray, dip_deg: flo
     sig_nn = -confining - q * math.cos(th) ** 2
     sig_ns = q * math.sin(th) * math.cos(th)
 
-    def state(jn: float) -> BandState:
+    def state(jn: float) -> tuple[BandState, np.ndarray]:
         jump = shear * s + jn * n
         e_b = outside_plastic + 0.5 * (np.outer(jump, n) + np.outer(n, jump))
         ev, es = invariants(e_b)
         beta = ev / es
-        dev = e_b - ev / 3.0 * np.eye(3)
-        unit = (2.0 / 3.0) * dev / es          # s_b / q_b
+        unit = (2.0 / 3.0) * (e_b - ev / 3.0 * np.eye(3)) / es     # s_b / q_b (coaxial flow)
         q_b = sig_ns / float(n @ unit @ s)
         mu = mu_cv + beta
-        return BandState(jump, e_b, es, beta, mu, q_b, -q_b / mu)
+        return BandState(jump, e_b, es, beta, mu, q_b, -q_b / mu), unit
 
     def residual(jn: float) -> float:
-        b = state(jn)
-        return b.p + b.q * float(n @ ((2.0 / 3.0) * (b.plastic - np.trace(b.plastic) / 3.0 * np.eye(3))
-                                    / b.dlam) @ n) - sig_nn
+        b, unit = state(jn)
+        return b.p + b.q * float(n @ unit @ n) - sig_nn
 
     jn = brentq(residual, -0.5 * shear, 0.8 * shear, xtol=1e-16, rtol=1e-13, maxiter=200)
-    return state(jn)
+    return state(jn)[0]
 
 
 @dataclass
@@ -265,7 +263,7 @@ class History:
 def build_history(stages: list[StagePlan] | None = None) -> History:
     """Integrate the plan: stress, strain increments and the band per stage."""
     stages = plan() if stages is None else stages
-    young, bulk = elastic_moduli(SHEAR_MODULUS, POISSON)
+    _, bulk = elastic_moduli(SHEAR_MODULUS, POISSON)
     h = History()
     h.kind.append("reference")
     h.q.append(0.0)
@@ -305,7 +303,7 @@ def build_history(stages: list[StagePlan] | None = None) -> History:
 # --- the DIC grid and the displacement fields -----------------------------------------------
 @dataclass(frozen=True)
 class Geometry:
-    """Grid and specimen in the image frame, m (x y z); node axes in voxels too."""
+    """Node axes and the specimen in the image frame of the reference scan, m (x y z)."""
 
     x: np.ndarray
     y: np.ndarray
@@ -394,6 +392,9 @@ LDIC_COLUMNS = ("NodeNumber", "Zpos", "Ypos", "Xpos",
                 "Fxz", "Fxy", "Fxx", "Xdisp", "error", "iterations", "returnStatus", "deltaPhiNorm")
 
 SAND, MEMBRANE, FLUID, MASKED = 0, 1, 2, 3
+#: Sand nodes failing in each scan, by spam returnStatus: iteration limit, no initial guess
+#: (chained on a pixel search that gave NaN), diverged.
+FAILURES = {1.0: 3, -7.0: 2, -1.0: 1}
 
 
 def classify(nodes: np.ndarray, geo: Geometry, kin: Kinematics, k: int) -> np.ndarray:
@@ -437,20 +438,19 @@ def stage_table(nodes: np.ndarray, u: np.ndarray, grad: np.ndarray, region: np.n
     status[skipped] = -5.0
 
     sand = region == SAND
-    draw = rng.random(m)
     status[sand & poor] = -5.0
-    limit = sand & ~poor & (draw < 0.0015)
+    # a few transient failures per scan, drawn among the well-textured sand nodes
+    pick = rng.choice(np.flatnonzero(sand & ~poor), size=sum(FAILURES.values()), replace=False)
+    limit, no_guess, diverged = np.split(pick, np.cumsum([FAILURES[1.0], FAILURES[-7.0]]))
     status[limit] = 1.0
     iterations[limit] = 50.0
-    dphi[limit] = rng.uniform(2e-3, 2e-2, int(limit.sum()))
-    disp[limit] += rng.normal(0.0, 0.3, size=(int(limit.sum()), 3))
-    no_guess = sand & ~poor & (draw >= 0.0015) & (draw < 0.0025)
+    dphi[limit] = rng.uniform(2e-3, 2e-2, limit.size)
+    disp[limit] += rng.normal(0.0, 0.3, size=(limit.size, 3))
     status[no_guess] = -7.0
-    diverged = sand & ~poor & (draw >= 0.0025) & (draw < 0.003)
     status[diverged] = -1.0
-    iterations[diverged] = rng.integers(5, 50, int(diverged.sum()))
-    dphi[diverged] = rng.uniform(0.5, 5.0, int(diverged.sum()))
-    disp[diverged] += rng.normal(0.0, 2.0, size=(int(diverged.sum()), 3))
+    iterations[diverged] = rng.integers(5, 50, diverged.size)
+    dphi[diverged] = rng.uniform(0.5, 5.0, diverged.size)
+    disp[diverged] += rng.normal(0.0, 2.0, size=(diverged.size, 3))
 
     missing = (status == -5.0) | (status == -7.0)
     disp[missing] = np.nan
