@@ -33,11 +33,9 @@ def history():
 
 @pytest.fixture(scope="module")
 def analysis(dataset):
-    """The analysis with a linear fit over q <= 0.5 q_max: the default 0.3 q_max holds only the
-    reference record on this curve (stage 1 is at 0.33 q_max), and the strain, band and G
-    checks below must not depend on that choice. ν is the family's."""
+    """The analysis with the family's ν assumed (G from the load curve up to stage 1)."""
     root, truth = dataset
-    return analyse_dataset(open_dataset(root), fit_fraction=0.5, poisson=truth["poisson"])
+    return analyse_dataset(open_dataset(root), poisson=truth["poisson"])
 
 
 @pytest.fixture(scope="module")
@@ -291,34 +289,24 @@ def test_band_shows_one_stage_before_the_peak(analysis, dataset):
 
 
 # --- what the load-curve calibration should find (the rules the analysis applies) ---------------
-@pytest.mark.xfail(strict=False, reason="needs two records below 0.3 q_max for the linear fit; "
-                   "expected: G = 4 MPa (with nu = 0.25) from the default options")
 def test_default_calibration_finds_the_shear_modulus(default_analysis, dataset):
     _, truth = dataset
     assert default_analysis is not None
     assert default_analysis.calibration.shear_modulus == pytest.approx(truth["shear_modulus"], rel=0.03)
 
 
-@pytest.mark.xfail(strict=False, reason="the onset rule needs two records below 0.3 q_max and "
-                   "with a wider fit puts it after stage 3; expected: elastic stages 1-2 "
-                   "(last elastic stage 2)")
 def test_calibration_finds_the_elastic_stages(default_analysis, dataset):
     _, truth = dataset
     assert default_analysis is not None
     assert default_analysis.calibration.last_elastic_stage == truth["last_elastic_stage"] == 2
 
 
-@pytest.mark.xfail(strict=False, reason="the default calibration refuses this curve; expected: "
-                   "mu_cv = 1.45 within 0.05 (-q/p is 1.40 at stage 2 and 1.42 at the first yield)")
 def test_calibration_finds_mu_cv(default_analysis, dataset):
     _, truth = dataset
     assert default_analysis is not None
     assert default_analysis.mu_cv == pytest.approx(truth["mu_cv"], abs=0.05)
 
 
-@pytest.mark.xfail(strict=False, reason="beta outside is formed from the total increments, "
-                   "elastic part included; expected: plastic beta outside 0.05, 0.17, 0.26 at "
-                   "stages 4-6 and 0.26 kept after the peak")
 def test_beta_outside_is_plastic_not_an_elastic_artefact(analysis, dataset):
     """Stage 3 is left out: its plastic Δε_v is 1e-5, below what the noise resolves."""
     _, truth = dataset
@@ -329,8 +317,6 @@ def test_beta_outside_is_plastic_not_an_elastic_artefact(analysis, dataset):
         assert analysis.beta_outside[k] + analysis.mu_cv >= truth["mu_cv"]
 
 
-@pytest.mark.xfail(strict=False, reason="the band's beta holds the elastic volume change of the "
-                   "unloading; expected: the plastic band beta of truth.json within 0.02 at stages 7, 8")
 def test_band_beta_is_plastic(analysis, dataset):
     _, truth = dataset
     for k in (7, 8):
