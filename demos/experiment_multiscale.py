@@ -11,6 +11,7 @@ with the experiment's.
     mpirun -n 2 python demos/experiment_multiscale.py            # into results/experiment_multiscale
     python demos/experiment_multiscale.py --data DIR --out OUT   # a data set of your own
     python demos/experiment_multiscale.py --reduced --out DIR    # the coarse case a test pins
+    python demos/experiment_multiscale.py --mesh dic-bricks      # bricks on the DIC centroids (Fig. 9)
 
 ``granular-ms demo experiment-multiscale`` is the same job.
 """
@@ -22,8 +23,14 @@ from granular_ms.workflows import experiment_multiscale
 
 #: The reduced case of the test: a coarse mesh, one load step per DIC stage.
 REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
-#: What the reduced case gives (checked by tests/test_demo_experiment_multiscale.py).
-PINNED = {"relative_l2_q": 0.0953194, "peak_q_multiscale": 453550.5}
+#: What the reduced case gives on the default set and on the second family
+#: (tests/dic_family_b.py), checked by tests/test_demo_experiment_multiscale.py.
+PINNED = {
+    "default": {"relative_l2_q": 0.0735324, "peak_q_multiscale": 456656.5,
+                "final_q_multiscale": 376341.7, "band_overlap": 0.5877, "mean_eps_s_model": 0.153928},
+    "family_b": {"relative_l2_q": 0.1108085, "peak_q_multiscale": 690632.9,
+                 "final_q_multiscale": 690632.9, "band_overlap": 0.2427, "mean_eps_s_model": 0.141403},
+}
 
 
 def main(argv=None) -> dict:

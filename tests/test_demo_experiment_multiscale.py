@@ -84,7 +84,9 @@ def _pinned(demo, name, summary):
            "mean_eps_s_model": band["mean_eps_s_model"]}
     # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by ~1e-4
     for key, value in demo.PINNED[name].items():
-        assert got[key] == pytest.approx(value, rel=2e-3), (name, key, got[key])
+        # the overlap counts elements: one element more or less moves it by ~0.005
+        tol = {"abs": 0.02} if key == "band_overlap" else {"rel": 2e-3}
+        assert got[key] == pytest.approx(value, **tol), (name, key, got[key])
 
 
 @pytest.mark.mpi
