@@ -100,24 +100,28 @@ def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
         solver.close()
     assert len(records) == 8 and records[-1].q > 0
 
-    peak, mu_cv = cal["peak_stage"], cal["mu_cv"]
+    mu_cv, split, last_el = cal["mu_cv"], cal["split_stage"], cal["last_elastic_stage"]
+    g_st = band["eps_s_global"]
+
+    def curve(name):
+        # the provider's curves, rebuilt from the files: zero through the elastic stages,
+        # homogeneous before the localisation stage, linear between the stage values
+        values = np.where(np.arange(len(g_st)) < split, band["beta_all"], band[name])
+        values[: last_el + 1] = 0.0
+        return lambda g: np.interp(g, g_st, values)
+
     split_calls = 0
     for query, mu, beta in field.calls:
         assert np.allclose(mu, beta + mu_cv, rtol=0, atol=1e-14)
         g = query.global_gamma
-        k = int(min(max(np.searchsorted(band["eps_s_global"][1:], g, side="left") + 1, 1), cal["last_stage"]))
-        if k <= peak:  # homogeneous
-            assert np.all(beta == band["beta_all"][k])
-            continue
-        split_calls += 1
         d2 = ((query.points[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
         near_band = in_band[np.argmin(d2, axis=1)]
-        expected = np.where(near_band, band["beta_band"][k], band["beta_outside"][k])
-        assert np.array_equal(beta, expected)
-        assert band["beta_band"][k] != band["beta_outside"][k]
-        assert COMM.allreduce(int(near_band.sum())) > 0 and COMM.allreduce(int((~near_band).sum())) > 0
-        assert np.all(beta[~near_band] == band["beta_outside"][peak])  # frozen at the peak
-    assert split_calls >= 1, f"the run never went past the DIC peak (gamma {solver.global_gamma:.4f})"
+        expected = np.where(near_band, curve("beta_band")(g), curve("beta_outside")(g))
+        assert np.allclose(beta, expected, rtol=0, atol=1e-12)
+        if g > g_st[split - 1]:
+            split_calls += 1
+            assert COMM.allreduce(int(near_band.sum())) > 0 and COMM.allreduce(int((~near_band).sum())) > 0
+    assert COMM.allreduce(split_calls) >= 1, f"the run never reached the localisation stage (gamma {solver.global_gamma:.4f})"
     # the solver holds the split values of the last step at its quadrature points
     assert np.array_equal(solver.beta, field.calls[-1][2])
 
