@@ -141,3 +141,21 @@ def test_loading_schedule_is_checked():
     for bad in ((0.01, 0.03), (0.03, 0.01, 0.06), (0.01, 0.03, 0.05)):
         with pytest.raises(ValueError, match="schedule"):
             Loading(100e3, 0.06, 3, schedule=bad)
+
+
+def test_measured_region_drive_hands_the_field_the_region_gamma():
+    from granular_ms.providers.base import PointQuery
+    from granular_ms.providers.dic import DicField
+
+    centres = np.array([[0.0, 0.0, 0.005], [0.0, 0.0, 0.015]])
+    gamma = np.array([0.0, 0.01, 0.02, 0.04])
+    field = DicField(centres, np.array([False, True]), gamma, np.array([0.0, 0.0, 0.2, 0.1]),
+                     np.array([0.0, 0.0, 0.2, 0.0]), np.array([0.0, 0.0, 0.2, 0.2]), 1.2, 2)
+    drive = em.MeasuredRegionDrive(field, centres, 0.002, MPI.COMM_SELF)
+    points = np.array([[0.0, 0.0, 0.0055], [0.0, 0.0, 0.0145], [0.0, 0.0, 0.0125]])
+    point_gamma = np.array([0.01, 0.03, 0.5])  # the last point lies outside the region
+    q = PointQuery(points, points, point_gamma, 0.9, 3, np.array([[-1, -1, 0], [1, 1, 0.02]]))
+    _, beta = drive(q)
+    g = 0.02  # mean of the two points in the region, not the sample's 0.9
+    assert beta == pytest.approx([field.curve("beta_outside", g), field.curve("beta_band", g),
+                                  field.curve("beta_band", g)])

@@ -135,7 +135,11 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
                    help="band beta: average over the band elements in the central region "
                    "(fraction F of radius and height); the band itself spans the specimen")
     p.add_argument("--elastic-stages", type=int, default=d.elastic_stages,
-                   help="impose the elastic stages 1..N (default: found on the load curve)")
+                   help="impose the elastic stages 1..N (default: those whose global DIC "
+                   "dilatancy stays at stage 1's)")
+    p.add_argument("--drive", choices=("sample", "measured-region"), default=d.drive,
+                   help="PIV look-up by the accumulated gamma of the whole model or of the region "
+                   f"the DIC measures (default {d.drive})")
     p.add_argument("--mu-cv", type=float, default=d.mu_cv,
                    help="impose mu_cv (default: found by --mu-cv-rule)")
     p.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"), default=d.mu_cv_rule,
@@ -161,7 +165,7 @@ def experiment_config(args):
                             cell=args.cell, steps_per_stage=args.steps_per_stage,
                             threshold=args.threshold, poisson=args.poisson, central=args.central,
                             elastic_stages=args.elastic_stages, mu_cv=args.mu_cv,
-                            mu_cv_rule=args.mu_cv_rule,
+                            mu_cv_rule=args.mu_cv_rule, drive=args.drive,
                             voxel_size=args.voxel_size, displacements=args.displacements,
                             confining=args.confining, spacing=args.spacing, seed=args.seed,
                             linear_solver=args.linear_solver)
