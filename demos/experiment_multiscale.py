@@ -1,12 +1,12 @@
 """The paper's second multiscale computation (Andrade et al. 2011, §5, Figs. 10 to 13).
 
 A triaxial experiment imaged by X-ray CT and 3D-DIC — by default a manufactured Hostun-like
-data set: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages, elastic to about 0.045 axial strain,
-peak near 0.1 and a dilatant shear band after it — is analysed: element strains per stage, the
-band (accumulated ε_s above 0.15) and its dilatancy β versus the global ε_s, G from the load
-curve with ν = 0.3, μ_cv at the onset of plasticity and μ = β + μ_cv. These drive a
-Drucker–Prager model of the gmsh cylinder, whose predicted q(ε_s) and ε_s map are compared
-with the experiment's.
+data set: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages, elastic to about 0.044 axial strain,
+peak near 0.094 and a dilatant shear band after it — is analysed: element strains per stage,
+the elastic stages, G and K, μ_cv, the band (accumulated ε_s above 0.15) and its plastic
+dilatancy β versus the global ε_s, μ = β + μ_cv (docs/dic-calibration.md). These drive a
+Drucker–Prager model of the gmsh cylinder (or of bricks on the DIC element centroids), whose
+predicted q(ε_s) and ε_s map are compared with the experiment's.
 
     mpirun -n 2 python demos/experiment_multiscale.py            # into results/experiment_multiscale
     python demos/experiment_multiscale.py --data DIR --out OUT   # a data set of your own

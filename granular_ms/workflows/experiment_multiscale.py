@@ -4,26 +4,33 @@
 
 1. **Data** — a DIC data set (:mod:`granular_ms.dic.dataset` layout). By default a manufactured
    Hostun-like one (:func:`hostun_spec`: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages,
-   elastic to about 0.045 axial strain, peak near 0.1, a planar dilatant band after the peak;
-   :mod:`granular_ms.dic.synthesize`) written into ``OUT/data`` on rank 0; it is kept when
-   ``OUT/data/truth.json`` says it was made with the same settings.
+   elastic to about 0.044 axial strain, peak near 0.094, a planar dilatant band after the peak
+   whose load is its slab limit, :mod:`granular_ms.dic.slab`; :mod:`granular_ms.dic.synthesize`)
+   written into ``OUT/data`` on rank 0; it is kept when ``OUT/data/truth.json`` says it was
+   made with the same settings.
 2. **Analysis and calibration** (:func:`granular_ms.dic.analysis.analyse_dataset`, rank 0,
-   broadcast): element strains, accumulated ε_s per stage (Fig. 10), the band (accumulated
-   ε_s above ``threshold``), its β curve versus the global ε_s (Fig. 11), G from the load curve
-   with ν = ``poisson``, μ_cv = −q/p at the onset of plasticity; μ = β + μ_cv. Written to
-   ``OUT/analysis`` as ``granular-ms dic analyse`` writes it.
+   broadcast; the options of a real data set in :class:`ExperimentConfig`): element strains,
+   accumulated ε_s per stage (Fig. 10), the elastic stages, G and K, μ_cv, the plastic β of the
+   band and outside versus the global ε_s (Fig. 11), the localisation stage; μ = β + μ_cv
+   (docs/dic-calibration.md). Written to ``OUT/analysis`` as ``granular-ms dic analyse``
+   writes it.
 3. **Continuum** — the gmsh cylinder (:func:`granular_ms.continuum.meshes.cylinder`) of the
    specimen's size, tetrahedra with quadratic displacements by default (trilinear bricks of
-   the O-grid, not aligned with an inclined band, lock and smear it), under the confining pressure, ``steps_per_stage`` load steps between the
+   the O-grid, not aligned with an inclined band, lock and smear it), or ``mesh="dic-bricks"``,
+   bricks on the DIC element centroids (:func:`granular_ms.continuum.meshes.dic_bricks`, the
+   paper's Fig. 9); under the confining pressure, ``steps_per_stage`` load steps between the
    axial strains of consecutive DIC stages (the load curve's), PIVs from the ``dic`` provider
-   (:class:`granular_ms.providers.dic.DicField`, global γ: homogeneous up to the peak stage,
-   band / outside by location after it), on all ranks.
+   (:class:`granular_ms.providers.dic.DicField`: continuous in the global γ, looked up at the
+   predicted end of each step, homogeneous before the localisation stage, band / outside by
+   location from it on), on all ranks.
 4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
    DIC's average strain) and of the model (volume averages), relative L2 difference on the
-   common ε_s range (also q versus axial strain against the full load curve), peak q of both;
-   the band: the model's accumulated ε_s at the DIC element centres (nearest quadrature point)
-   against the experiment's at stage ``map_stage``, the overlap (intersection over union) of the
-   regions where it exceeds ``threshold``.
+   common ε_s range (also q versus axial strain against the full load curve), peak and final
+   q of both and q at every stage; the band: the model's accumulated ε_s at the DIC element
+   centres (nearest quadrature point) against the experiment's at stage ``map_stage``, the
+   overlap (intersection over union) of the regions where it exceeds ``threshold`` and the
+   mean ε_s of both over the measured band. Warnings (the analysis's, and a model q below half
+   the measured at a stage) go to the log and to ``summary.json`` (``warnings``, ``flags``).
 
 Files in ``OUT`` (rank 0 writes; SI units, tension positive): ``data/``, ``analysis/``,
 ``model/curves.csv`` and ``model/summary.json``, ``experiment.csv`` (stage curves),
