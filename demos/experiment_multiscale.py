@@ -1,16 +1,17 @@
 """The paper's second multiscale computation (Andrade et al. 2011, §5, Figs. 10 to 13).
 
 A triaxial experiment imaged by X-ray CT and 3D-DIC — by default a manufactured Hostun-like
-data set: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages, elastic to about 0.045 axial strain,
-peak near 0.1 and a dilatant shear band after it — is analysed: element strains per stage, the
-band (accumulated ε_s above 0.15) and its dilatancy β versus the global ε_s, G from the load
-curve with ν = 0.3, μ_cv at the onset of plasticity and μ = β + μ_cv. These drive a
-Drucker–Prager model of the gmsh cylinder, whose predicted q(ε_s) and ε_s map are compared
-with the experiment's.
+data set: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages, elastic to about 0.044 axial strain,
+peak near 0.094 and a dilatant shear band after it — is analysed: element strains per stage,
+the elastic stages, G and K, μ_cv, the band (accumulated ε_s above 0.15) and its plastic
+dilatancy β versus the global ε_s, μ = β + μ_cv (docs/dic-calibration.md). These drive a
+Drucker–Prager model of the gmsh cylinder (or of bricks on the DIC element centroids), whose
+predicted q(ε_s) and ε_s map are compared with the experiment's.
 
     mpirun -n 2 python demos/experiment_multiscale.py            # into results/experiment_multiscale
     python demos/experiment_multiscale.py --data DIR --out OUT   # a data set of your own
     python demos/experiment_multiscale.py --reduced --out DIR    # the coarse case a test pins
+    python demos/experiment_multiscale.py --mesh dic-bricks      # bricks on the DIC centroids (Fig. 9)
 
 ``granular-ms demo experiment-multiscale`` is the same job.
 """
@@ -21,9 +22,15 @@ from granular_ms.commands.demo import add_experiment_arguments, experiment_confi
 from granular_ms.workflows import experiment_multiscale
 
 #: The reduced case of the test: a coarse mesh, one load step per DIC stage.
-REDUCED = {"mesh_size": 0.004, "steps_per_stage": 1}
-#: What the reduced case gives (checked by tests/test_demo_experiment_multiscale.py).
-PINNED = {"relative_l2_q": 0.0953194, "peak_q_multiscale": 453550.5}
+REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
+#: What the reduced case gives on the default set and on the second family
+#: (tests/dic_family_b.py), checked by tests/test_demo_experiment_multiscale.py.
+PINNED = {
+    "default": {"relative_l2_q": 0.0735324, "peak_q_multiscale": 456656.5,
+                "final_q_multiscale": 376341.7, "band_overlap": 0.5877, "mean_eps_s_model": 0.153928},
+    "family_b": {"relative_l2_q": 0.1108085, "peak_q_multiscale": 690632.9,
+                 "final_q_multiscale": 690632.9, "band_overlap": 0.2427, "mean_eps_s_model": 0.141403},
+}
 
 
 def main(argv=None) -> dict:

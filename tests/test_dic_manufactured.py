@@ -37,7 +37,7 @@ def _truth_beta(truth):
 
 def _overlap(a, truth, central):
     true_band = band_mask(a.centres, truth) & central_region(a.centres, a.specimen, central)
-    found = a.in_band
+    found = a.band_averaged
     recall = (found & true_band).sum() / true_band.sum()
     false = (found & ~true_band).sum() / found.sum()
     return recall, false, int(true_band.sum()), int(found.sum())
@@ -56,21 +56,31 @@ def test_band_found_and_its_beta_curve(manufactured, analysed, central):
     # the rules: zero in the elastic stages and at critical state
     assert np.all(a.beta_band[: truth["last_elastic_stage"] + 1] == 0.0)
     assert a.beta_band[truth["critical_stage"]] == 0.0
-    # before the rules the elastic stages show the elastic ratio -(1-2ν)/((2/3)(1+ν))
+    # the total increments of the elastic stages show the elastic ratio -(1-2ν)/((2/3)(1+ν));
+    # their plastic part is noise only
     nu = truth["poisson"]
-    assert a.beta_measured["band"][1] == pytest.approx(-(1 - 2 * nu) / (2 / 3 * (1 + nu)), abs=0.05)
+    assert a.beta_total["band"][1] == pytest.approx(-(1 - 2 * nu) / (2 / 3 * (1 + nu)), abs=0.05)
+    # the band of the provider spans the whole specimen whatever region its beta is averaged on
+    whole = band_mask(a.centres, truth)
+    assert (a.in_band & whole).sum() / whole.sum() >= 0.90
+    assert np.all(a.band_averaged <= a.in_band)
 
 
-def test_outside_frozen_at_the_peak_and_homogeneous_before(manufactured, analysed):
+def test_outside_holds_its_peak_value_while_it_unloads_and_homogeneous_before(manufactured, analysed):
     root, truth = manufactured
     a = analysed[None]
     peak = truth["peak_stage"]
     beta = _truth_beta(truth)
     assert a.peak_stage == peak
+    # the band forms right after the peak here; the blocks unload elastically after it
+    assert a.split_stage == peak + 1
+    assert not a.outside_flowing[peak + 1:].any()
     assert np.abs(a.beta_all[: peak + 1] - beta[: peak + 1]).max() <= BETA_TOL
     assert np.abs(a.beta_outside[: peak + 1] - beta[: peak + 1]).max() <= BETA_TOL
-    assert np.all(a.beta_outside[peak:] == a.beta_outside[peak])
     assert a.beta_outside[peak] == pytest.approx(beta[peak], abs=BETA_TOL)
+    # after the peak the blocks keep the friction they flowed at: -q/p of the peak stage
+    assert np.allclose(a.beta_outside[peak + 1:], a.calibration.peak_mu - a.mu_cv)
+    assert np.all(a.beta_outside[peak + 1:] + a.mu_cv > a.mu_cv)
     # μ = β + μ_cv
     table = a.band_table()
     assert np.allclose(table["mu_band"], a.beta_band + a.mu_cv)
@@ -80,14 +90,20 @@ def test_load_curve_calibration(manufactured, analysed):
     root, truth = manufactured
     a = analysed[None]
     c = a.calibration
-    assert c.mu_cv == pytest.approx(truth["mu_cv"], rel=1e-3)
-    assert c.young_modulus == pytest.approx(truth["young_modulus"], rel=1e-6)
-    assert c.shear_modulus == pytest.approx(truth["shear_modulus"], rel=1e-6)
+    assert c.mu_cv_elastic_end == pytest.approx(truth["mu_cv"], rel=1e-3)
+    assert c.mu_cv == pytest.approx(truth["mu_cv"], abs=0.005)  # Eq. 2.16 on noisy DIC beta
+    # G, K measured on the elastic stages with the DIC (noise 0.02 voxel over 50 voxels)
+    assert c.shear_modulus == pytest.approx(truth["shear_modulus"], rel=3e-3)
+    assert c.poisson == pytest.approx(truth["poisson"], abs=3e-3)
     assert c.last_elastic_stage == truth["last_elastic_stage"]
+    # with an assumed nu, E from the noise-free load curve is exact
+    assumed = analyse_dataset(open_dataset(root), poisson=truth["poisson"]).calibration
+    assert assumed.young_modulus == pytest.approx(truth["young_modulus"], rel=1e-6)
+    assert assumed.shear_modulus == pytest.approx(truth["shear_modulus"], rel=1e-6)
     assert a.critical_stage == truth["critical_stage"]
     # the paper's choice: μ_cv from -q/p at the onset (p = -σ_c - q/3)
     assert c.onset_q == pytest.approx(truth["onset_q"], rel=1e-3)
-    assert c.mu_cv == pytest.approx(-c.onset_q / c.onset_p)
+    assert c.mu_cv_elastic_end == pytest.approx(-c.onset_q / c.onset_p)
 
 
 def test_cropping_drops_bad_nodes_and_the_spurious_boundary(manufactured, analysed):
@@ -113,7 +129,7 @@ def test_cropping_drops_bad_nodes_and_the_spurious_boundary(manufactured, analys
 
 
 def test_total_fields_and_another_band_orientation(tmp_path):
-    spec = Spec(displacements="total", band_dip=55.0, band_azimuth=40.0, seed=3)
+    spec = Spec(displacements="total", band_dip=66.0, band_azimuth=140.0, seed=3)
     truth = synthesize(tmp_path / "total", spec)
     assert json.loads((tmp_path / "total" / "dic.json").read_text())["displacements"] == "total"
     a = analyse_dataset(open_dataset(tmp_path / "total"))

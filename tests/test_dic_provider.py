@@ -1,5 +1,6 @@
-"""The ``dic`` provider: homogeneous before the peak stage, band/outside by location after it,
-μ = β + μ_cv; from files or in memory; and driving a continuum triaxial run."""
+"""The ``dic`` provider: continuous β(γ) through the stage values, homogeneous before the
+localisation stage, band/outside by location from it on, μ = β + μ_cv; from files or in
+memory; and driving a continuum triaxial run."""
 
 import json
 
@@ -25,10 +26,10 @@ def _field(**kw):
     return DicField(**args)
 
 
-def _query(points, global_gamma, gamma=None):
+def _query(points, global_gamma, gamma=None, stage=1):
     points = np.asarray(points, float)
     g = np.zeros(len(points)) if gamma is None else np.asarray(gamma, float)
-    return PointQuery(points, points, g, global_gamma, 1, np.array([[-1, -1, 0], [1, 1, 0.02]]))
+    return PointQuery(points, points, g, global_gamma, stage, np.array([[-1, -1, 0], [1, 1, 0.02]]))
 
 
 def test_stage_lookup_by_increment():
@@ -40,20 +41,22 @@ def test_stage_lookup_by_increment():
 def test_homogeneous_before_the_peak_split_after():
     f = _field()
     pts = [[0.0, 0.0, 0.004], [0.001, 0.0, 0.014], [0.0, 0.0, 0.0]]
-    mu, beta = f(_query(pts, 0.015))  # stage 2 = peak stage: everybody the same
-    assert beta.tolist() == [0.3, 0.3, 0.3]
+    mu, beta = f(_query(pts, 0.015))  # within stage 2, before the split: everybody the same
+    assert beta == pytest.approx([0.15, 0.15, 0.15])
+    mu, beta = f(_query(pts, 0.02))  # the end of stage 2, the peak stage
+    assert beta == pytest.approx([0.3, 0.3, 0.3])
     assert np.allclose(mu, beta + 1.2)
-    mu, beta = f(_query(pts, 0.03))  # stage 3: nearest element decides
-    assert beta.tolist() == [0.3, 0.25, 0.3]
+    mu, beta = f(_query(pts, 0.03))  # within stage 3: the nearest element decides the curve
+    assert beta == pytest.approx([0.3, 0.275, 0.3])
     assert np.allclose(mu, beta + 1.2)
     _, beta = f(_query(pts, 0.5))  # beyond the last stage: held (critical state in the band)
-    assert beta.tolist() == [0.3, 0.0, 0.3]
+    assert beta == pytest.approx([0.3, 0.0, 0.3])
 
 
 def test_local_drive_uses_each_points_gamma():
     f = _field(drive="local")
-    _, beta = f(_query([[0, 0, 0.015], [0, 0, 0.015]], 0.0, gamma=[0.015, 0.06]))
-    assert beta.tolist() == [0.3, 0.0]
+    _, beta = f(_query([[0, 0, 0.015], [0, 0, 0.015]], 0.0, gamma=[0.02, 0.06]))
+    assert beta == pytest.approx([0.3, 0.125])
 
 
 def test_undefined_values_hold_the_previous_stage(caplog):
@@ -116,9 +119,10 @@ def test_a_cylinder_point_cloud_splits_along_the_manufactured_band(analysis_dir)
     pts = np.column_stack([r * np.cos(t), r * np.sin(t), z])
     g_post = a.eps_s_global[a.peak_stage + 1]
     _, beta = f(_query(pts, g_post))
-    k = a.peak_stage + 1
-    in_band = np.isclose(beta, a.beta_band[k])
-    assert np.all(in_band | np.isclose(beta, a.beta_outside[k]))
+    band_value, outside_value = f.curve("beta_band", g_post), f.curve("beta_outside", g_post)
+    assert abs(band_value - outside_value) > 0.05
+    in_band = np.isclose(beta, band_value)
+    assert np.all(in_band | np.isclose(beta, outside_value))
     # the points given the band value lie in the manufactured band (mapped into the local
     # frame), within the reach of the nearest-centre rule: band elements straddle the band edge
     # by up to half a spacing, a point lies up to half an element diagonal from its nearest
@@ -141,3 +145,39 @@ def test_missing_analysis_files(tmp_path):
         providers.create("dic", analysis=str(tmp_path))
     with pytest.raises(ValueError, match="frame"):
         DicField.from_analysis(None, frame="image")
+
+
+def test_beta_is_continuous_in_gamma_and_passes_through_the_stage_values(analysis_dir):
+    out, a, truth = analysis_dir
+    f = DicField.from_analysis(a)
+    g = a.eps_s_global
+    last_el = a.calibration.last_elastic_stage
+    # zero through the elastic stages, each plastic stage's value at the stage's gamma
+    assert np.all(f.curve("beta_all", np.linspace(0, g[last_el], 7)) == 0.0)
+    for k in range(last_el + 1, a.num_stages + 1):
+        for name in ("beta_all", "beta_band", "beta_outside"):
+            assert f.curve(name, g[k]) == pytest.approx(getattr(f, name)[k], abs=1e-12)
+    # no plateaus: within a plastic stage beta takes as many values as it is sampled at
+    k = last_el + 2
+    inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
+    assert np.unique(f.curve("beta_band", inside)).size == inside.size
+    # no jump anywhere: the largest change between neighbouring samples shrinks with the step
+    fine = np.linspace(0, g[-1], 20001)
+    assert np.abs(np.diff(f.curve("beta_band", fine))).max() < 1e-3
+    # before the localisation stage the band follows the homogeneous curve
+    pre = np.linspace(0, g[a.split_stage - 1], 50)
+    assert np.allclose(f.curve("beta_band", pre), f.curve("beta_all", pre))
+    assert np.allclose(f.curve("beta_outside", pre), f.curve("beta_all", pre))
+
+
+def test_predicted_end_of_step_lookup(analysis_dir):
+    out, a, truth = analysis_dir
+    f = DicField.from_analysis(a, predict=True)
+    pts = np.zeros((3, 3))
+    g = a.eps_s_global
+    g1, g2 = g[3], g[3] + 0.004
+    f(_query(pts, g1, stage=5))
+    mu, beta = f(_query(pts, g2, stage=6))
+    assert beta == pytest.approx(f.curve("beta_all", g2 + 0.004) * np.ones(3))
+    with pytest.raises(ValueError, match="global"):
+        DicField.from_analysis(a, drive="local", predict=True)

@@ -4,26 +4,33 @@
 
 1. **Data** — a DIC data set (:mod:`granular_ms.dic.dataset` layout). By default a manufactured
    Hostun-like one (:func:`hostun_spec`: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages,
-   elastic to about 0.045 axial strain, peak near 0.1, a planar dilatant band after the peak;
-   :mod:`granular_ms.dic.synthesize`) written into ``OUT/data`` on rank 0; it is kept when
-   ``OUT/data/truth.json`` says it was made with the same settings.
+   elastic to about 0.044 axial strain, peak near 0.094, a planar dilatant band after the peak
+   whose load is its slab limit, :mod:`granular_ms.dic.slab`; :mod:`granular_ms.dic.synthesize`)
+   written into ``OUT/data`` on rank 0; it is kept when ``OUT/data/truth.json`` says it was
+   made with the same settings.
 2. **Analysis and calibration** (:func:`granular_ms.dic.analysis.analyse_dataset`, rank 0,
-   broadcast): element strains, accumulated ε_s per stage (Fig. 10), the band (accumulated
-   ε_s above ``threshold``), its β curve versus the global ε_s (Fig. 11), G from the load curve
-   with ν = ``poisson``, μ_cv = −q/p at the onset of plasticity; μ = β + μ_cv. Written to
-   ``OUT/analysis`` as ``granular-ms dic analyse`` writes it.
+   broadcast; the options of a real data set in :class:`ExperimentConfig`): element strains,
+   accumulated ε_s per stage (Fig. 10), the elastic stages, G and K, μ_cv, the plastic β of the
+   band and outside versus the global ε_s (Fig. 11), the localisation stage; μ = β + μ_cv
+   (docs/dic-calibration.md). Written to ``OUT/analysis`` as ``granular-ms dic analyse``
+   writes it.
 3. **Continuum** — the gmsh cylinder (:func:`granular_ms.continuum.meshes.cylinder`) of the
    specimen's size, tetrahedra with quadratic displacements by default (trilinear bricks of
-   the O-grid, not aligned with an inclined band, lock and smear it), under the confining pressure, ``steps_per_stage`` load steps between the
+   the O-grid, not aligned with an inclined band, lock and smear it), or ``mesh="dic-bricks"``,
+   bricks on the DIC element centroids (:func:`granular_ms.continuum.meshes.dic_bricks`, the
+   paper's Fig. 9); under the confining pressure, ``steps_per_stage`` load steps between the
    axial strains of consecutive DIC stages (the load curve's), PIVs from the ``dic`` provider
-   (:class:`granular_ms.providers.dic.DicField`, global γ: homogeneous up to the peak stage,
-   band / outside by location after it), on all ranks.
+   (:class:`granular_ms.providers.dic.DicField`: continuous in the global γ, looked up at the
+   predicted end of each step, homogeneous before the localisation stage, band / outside by
+   location from it on), on all ranks.
 4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
    DIC's average strain) and of the model (volume averages), relative L2 difference on the
-   common ε_s range (also q versus axial strain against the full load curve), peak q of both;
-   the band: the model's accumulated ε_s at the DIC element centres (nearest quadrature point)
-   against the experiment's at stage ``map_stage``, the overlap (intersection over union) of the
-   regions where it exceeds ``threshold``.
+   common ε_s range (also q versus axial strain against the full load curve), peak and final
+   q of both and q at every stage; the band: the model's accumulated ε_s at the DIC element
+   centres (nearest quadrature point) against the experiment's at stage ``map_stage``, the
+   overlap (intersection over union) of the regions where it exceeds ``threshold`` and the
+   mean ε_s of both over the measured band. Warnings (the analysis's, and a model q below half
+   the measured at a stage) go to the log and to ``summary.json`` (``warnings``, ``flags``).
 
 Files in ``OUT`` (rank 0 writes; SI units, tension positive): ``data/``, ``analysis/``,
 ``model/curves.csv`` and ``model/summary.json``, ``experiment.csv`` (stage curves),
@@ -49,27 +56,50 @@ from granular_ms.workflows.parallel import on_root
 log = logging.getLogger(__name__)
 
 
+#: The FE meshes: the gmsh cylinder, or bricks on the DIC element centroids (the paper's Fig. 9).
+MESHES = ("cylinder", "dic-bricks")
+#: What drives the PIV look-up: the γ of the DIC's measured region, or of the whole sample.
+DRIVES = ("measured-region", "sample")
+#: A model q below this fraction of the measured one at a stage is flagged.
+LOW_Q_FRACTION = 0.5
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """Settings of the experiment multiscale demo (SI units).
 
     ``data`` is a DIC data set directory, or None for the manufactured one (``spacing`` voxels
-    between DIC nodes, ``seed``); the rest set the analysis, the mesh and the comparison (see
-    the module docstring).
+    between DIC nodes, ``seed``); the rest set the analysis (None: found on the data or read
+    from its dic.json), the mesh (``mesh_size`` in m, default the specimen's diameter over
+    ``mesh_divisions``) and the comparison (see the module docstring).
     """
 
     data: str | None = None
     spacing: int = 50
     seed: int = 0
     threshold: float = 0.15
-    poisson: float = 0.3
-    mesh_size: float = 0.002
+    poisson: float | None = None
+    central: float | None = None
+    elastic_stages: int | None = None
+    mu_cv: float | None = None
+    mu_cv_rule: str = "stress-dilatancy"
+    voxel_size: float | None = None
+    displacements: str | None = None
+    confining: float | None = None
+    drive: str = "sample"
+    mesh: str = "cylinder"
+    mesh_size: float | None = None
+    mesh_divisions: float = 5.5
     cell: str = "tetrahedron"
     steps_per_stage: int = 4
     map_stage: int = 7
     linear_solver: str = "mumps"
 
     def __post_init__(self):
+        if self.drive not in DRIVES:
+            raise ValueError(f"experiment multiscale: drive must be one of {DRIVES}, found {self.drive!r}")
+        if self.mesh not in MESHES:
+            raise ValueError(f"experiment multiscale: mesh must be one of {MESHES}, found {self.mesh!r}")
         if int(self.steps_per_stage) < 1:
             raise ValueError(f"experiment multiscale: steps_per_stage must be >= 1, found {self.steps_per_stage}")
         if not self.threshold > 0:
@@ -86,17 +116,23 @@ def hostun_spec(spacing: int = 50, seed: int = 0):
 
     11 mm × 22 mm at 100 kPa; G = 2.6 MPa (E = 6.76 MPa, ν = 0.3) and μ_cv = 1.5, so the
     response is elastic up to q = 300 kPa at an axial strain of 0.044 (2 stages); 2 homogeneous
-    plastic stages of 0.025 axial strain bring the peak (μ = 1.5 + β ≈ 1.83, q ≈ 470 kPa) near
-    0.1; then 4 stages of a 3 mm band dipping 60°, the last at critical state (β = 0). β(γ)
-    rises from 0 at the onset to 0.33 at γ = 0.08 and falls to 0 at γ = 0.3.
+    plastic stages of 0.025 axial strain (β = 0.11, 0.32) bring the peak (μ ≈ 1.82,
+    q ≈ 463 kPa) near 0.094; then 4 stages of a 3 mm band dipping 65°, the last at critical
+    state (β = 0). The load after the peak is the band's slab limit
+    (:mod:`granular_ms.dic.slab`), 447 kPa down to 379 kPa at critical state: a Drucker–Prager
+    band with μ_cv = 1.5 cannot carry less at any dip (the homogeneous flow stress of μ_cv,
+    300 kPa, is out of its reach), and 65° is the dip where it softens most. Its β falls from
+    0.32 to 0.07 as the band forms (the band flows below the peak only for β below about 0.08
+    at this dip), then to 0.044, 0.020 and 0 at critical state.
     """
     from granular_ms.dic.synthesize import Spec
 
     return Spec(diameter=0.011, height=0.022, confining=100e3, young=6.76e6, poisson=0.3,
                 mu_cv=1.5, elastic_stages=2, hardening_stages=2, hardening_increment=-0.025,
-                band_stages=4, band_increment=0.05, band_dip=60.0, band_thickness=0.003,
-                beta_gamma=(0.0, 0.04, 0.08, 0.3), beta_values=(0.0, 0.1, 0.33, 0.0),
-                spacing=int(spacing), seed=int(seed))
+                band_stages=4, band_increment=0.05, band_dip=65.0, band_thickness=0.003,
+                beta_gamma=(0.0, 0.036, 0.05, 0.073, 0.12, 0.17, 0.25),
+                beta_values=(0.0, 0.33, 0.1, 0.07, 0.045, 0.02, 0.0),
+                band_load="slab", spacing=int(spacing), seed=int(seed))
 
 
 def ensure_data(directory: Path, spec) -> bool:
@@ -119,7 +155,11 @@ def analyse(data: Path, cfg: ExperimentConfig):
     from granular_ms.dic.analysis import analyse_dataset
     from granular_ms.dic.dataset import open_dataset
 
-    return analyse_dataset(open_dataset(data), threshold=cfg.threshold, poisson=cfg.poisson)
+    dataset = open_dataset(data, displacements=cfg.displacements, voxel_size=cfg.voxel_size,
+                           confining=cfg.confining)
+    return analyse_dataset(dataset, threshold=cfg.threshold, poisson=cfg.poisson,
+                           central=cfg.central, elastic_stages=cfg.elastic_stages,
+                           mu_cv=cfg.mu_cv, mu_cv_rule=cfg.mu_cv_rule, confining=cfg.confining)
 
 
 def stage_axial_strains(a) -> np.ndarray:
@@ -136,6 +176,37 @@ def schedule(stage_strains: np.ndarray, steps_per_stage: int) -> np.ndarray:
     out = np.concatenate(parts)
     out[n - 1::n] = stage_strains[1:]
     return out
+
+
+class MeasuredRegionDrive:
+    """The PIV field driven by the accumulated γ of the region the DIC measures.
+
+    The DIC's global ε_s is the average over its cropped elements, where a band fills a larger
+    share than in the whole specimen (default set: 41 % of the cropped elements against about a
+    third of the cylinder); the model's whole-sample γ then runs behind the curves' γ once the
+    band forms. This wrapper hands the field, as the global γ, the mean accumulated γ of the
+    quadrature points within half an element diagonal of a DIC element centre (summed over all
+    ranks, so the result does not depend on their number).
+    """
+
+    def __init__(self, field, centres, reach: float, comm):
+        from scipy.spatial import cKDTree
+
+        self.field, self.comm, self.reach = field, comm, float(reach)
+        self.drive = field.drive
+        self._tree = cKDTree(np.asarray(centres, float))
+        self._inside = None
+
+    def __call__(self, query):
+        import dataclasses as dc
+
+        if self._inside is None or self._inside.size != len(query.gamma):
+            d, _ = self._tree.query(np.asarray(query.points, float))
+            self._inside = d <= self.reach
+        sums = np.array([float(np.sum(query.gamma[self._inside])), float(self._inside.sum())])
+        sums = self.comm.allreduce(sums)
+        g = sums[0] / sums[1] if sums[1] > 0 else float(query.global_gamma)
+        return self.field(dc.replace(query, global_gamma=g))
 
 
 class StageRecorder:
@@ -160,7 +231,10 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     from granular_ms.providers.dic import DicField
 
     t0 = time.perf_counter()
-    field = DicField.from_analysis(a)
+    field = DicField.from_analysis(a, predict=True)
+    if cfg.drive == "measured-region":
+        field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
+                                    0.5 * float(np.linalg.norm(a.grid.spacing)), comm)
     strains = stage_axial_strains(a)
     sched = schedule(strains, cfg.steps_per_stage)
     confining = a.options.confining
@@ -168,7 +242,11 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
         raise ValueError("experiment multiscale: the data set gives no confining pressure (dic.json 'confining')")
     c = a.calibration
     loading = Loading(float(confining), float(sched[-1]), len(sched), schedule=tuple(sched))
-    tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, cfg.mesh_size, cfg.cell)
+    if cfg.mesh == "dic-bricks":
+        tagged = meshes.dic_bricks(comm, a.specimen.to_local(a.centres))
+    else:
+        size = cfg.mesh_size if cfg.mesh_size is not None else a.specimen.diameter / cfg.mesh_divisions
+        tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell)
     solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
                             SolverOptions(linear=cfg.linear_solver))
     map_stage = min(int(cfg.map_stage), a.num_stages)
@@ -204,11 +282,16 @@ def band_agreement(a, points: np.ndarray, gamma: np.ndarray, stage: int, thresho
     m, e = model > threshold, measured > threshold
     union = int((m | e).sum())
     inter = int((m & e).sum())
+    # the magnitude of the band's shear strain: mean γ over the measured band, both sides
+    mean_measured = float(measured[e].mean()) if e.any() else None
+    mean_model = float(model[e].mean()) if e.any() else None
     # None (JSON null) where a ratio is undefined: no element above the threshold
     return {"stage": int(stage), "threshold": float(threshold), "overlap": inter / union if union else None,
             "found": inter / int(e.sum()) if e.any() else None,
             "precision": inter / int(m.sum()) if m.any() else None,
             "elements_measured": int(e.sum()), "elements_model": int(m.sum()),
+            "mean_eps_s_measured": mean_measured, "mean_eps_s_model": mean_model,
+            "mean_eps_s_ratio": mean_model / mean_measured if e.any() and mean_measured else None,
             "model_gamma": model, "measured_gamma": measured}
 
 
@@ -263,6 +346,19 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
         d_v = relative_l2(exp["eps_s"], exp["eps_v"], es, ev)
         stage = min(int(cfg.map_stage), a.num_stages)
         band = band_agreement(a, points, gamma, stage, cfg.threshold)
+        spp = int(cfg.steps_per_stage)
+        # the model's q at the end of each DIC stage (the schedule lands on the stages)
+        q_stage = np.array([np.nan] + [float(q[k * spp]) for k in range(1, a.num_stages + 1)])
+        warnings = list(a.warnings)
+        low = [k for k in range(1, a.num_stages + 1)
+               if exp["q"][k] > 0 and q_stage[k] < LOW_Q_FRACTION * exp["q"][k]]
+        if low:
+            warnings.append(f"the model's q is below {LOW_Q_FRACTION:g} of the measured q at "
+                            f"stage(s) {low} (e.g. stage {low[0]}: {q_stage[low[0]] / 1e3:.1f} "
+                            f"kPa against {exp['q'][low[0]] / 1e3:.1f} kPa); check the "
+                            "calibration (mu_cv, elastic stages)")
+        for w in warnings[len(a.warnings):]:
+            log.warning("EXPERIMENT MULTISCALE WARNING: %s", w)
         write_table(out / "experiment.csv", exp)
         grid = np.linspace(d_q.x_lo, d_q.x_hi, 201)
         write_table(out / "comparison.csv", {
@@ -293,13 +389,21 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
             "calibration": {"shear_modulus": c.shear_modulus, "poisson": c.poisson,
                             "bulk_modulus": c.bulk_modulus, "mu_cv": c.mu_cv,
                             "peak_stage": c.peak_stage, "last_elastic_stage": c.last_elastic_stage,
+                            "elastic_stages_reason": c.reason, "split_stage": a.split_stage,
+                            "split_reason": a.split_reason(), "peak_mu": c.peak_mu,
                             "elements": int(len(a.elements)), "band_elements": int(a.in_band.sum()),
                             "dropped_nodes": a.cropping.report["dropped_nodes"]},
             "comparison": {"relative_l2_q": d_q.relative_l2, "eps_s_range": [d_q.x_lo, d_q.x_hi],
                            "relative_l2_q_axial": d_qa.relative_l2,
                            "relative_l2_eps_v": d_v.relative_l2,
                            "peak_q_experiment": float(np.max(a.curve.q)), "peak_q_multiscale": float(q.max()),
-                           "final_q_experiment": float(exp["q"][-1]), "final_q_multiscale": float(q[-1])},
+                           "final_q_experiment": float(exp["q"][-1]), "final_q_multiscale": float(q[-1]),
+                           "final_q_relative_difference": float(abs(q[-1] - exp["q"][-1]) / exp["q"][-1]),
+                           "q_stages_experiment": exp["q"].tolist(),
+                           "q_stages_multiscale": [None if not np.isfinite(v) else float(v) for v in q_stage]},
+            "warnings": warnings,
+            "flags": {"implausible_calibration": any("implausible" in w or "uncertain" in w for w in a.warnings),
+                      "low_model_q": bool(low), "no_localisation": a.split_stage > a.num_stages},
             "band": {k: v for k, v in band.items() if not k.endswith("_gamma")},
             "model": {k: model_summary[k] for k in ("steps", "dofs", "newton_iterations", "step_cuts",
                                                     "quadrature_points", "cell", "wall_time_s")},
