@@ -104,6 +104,7 @@ class TriaxialConfig:
     block_steps: int = 1000
     checkpoint_blocks: int = 50
     max_consolidation_steps: int = 2_000_000
+    probe_strain: float = 1.0e-4
 
     def __post_init__(self):
         checks = {
@@ -113,6 +114,7 @@ class TriaxialConfig:
             "snapshot_spacing": self.snapshot_spacing > 0, "block_steps": self.block_steps >= 1,
             "dt_factor": 0 < self.dt_factor <= 0.5, "density": self.density > 0,
             "servo_gain": 0 < self.servo_gain <= 1, "consolidation_friction": self.consolidation_friction >= 0,
+            "probe_strain": 0 <= self.probe_strain < 0.01,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -136,6 +138,16 @@ class TriaxialConfig:
 
     def radius_distribution(self) -> RadiusDistribution:
         return RadiusDistribution(self.distribution, self.d50, self.spread)
+
+    def probe_settings(self):
+        """The elastic probes of the consolidated state (amplitudes ``probe_strain`` and half of
+        it), or None when ``probe_strain`` is 0."""
+        from granular_ms.dem.probe import ProbeSettings
+
+        if self.probe_strain == 0:
+            return None
+        return ProbeSettings(amplitudes=(self.probe_strain, 0.5 * self.probe_strain),
+                             rate=self.strain_rate(), local_damping=self.local_damping_consolidation)
 
     def strain_rate(self, stress: float | None = None) -> float:
         """Axial strain rate (1/s) of inertial number ``I`` at stress ``σ_c``."""
@@ -177,6 +189,7 @@ class TriaxialRun:
         self.summary: dict | None = None
         self._last_box = None
         self._last_step = None
+        self.probe: dict | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -191,6 +204,7 @@ class TriaxialRun:
             setattr(run, k, info[k])
         run.L0 = None if info["L0"] is None else np.array(info["L0"])
         run.pos_ref = arrays.get("pos_ref")
+        run.probe = info.get("probe")
         run._last_box = np.array(info["last_box"]) if info["last_box"] is not None else None
         run._last_step = info["last_step"]
         log.info("resuming %s at step %d (phase %s)", out, engine.step_count, run.phase)
@@ -350,6 +364,12 @@ class TriaxialRun:
 
     def _start_shear(self, row: dict) -> None:
         cfg, eng = self.config, self.engine
+        settings = cfg.probe_settings()
+        if settings is not None:
+            from granular_ms.dem.probe import elastic_probe
+
+            # on a copy of the engine: the shearing below starts from the unprobed state
+            self.probe = elastic_probe(eng, settings)
         self.consolidation_steps = eng.step_count
         self.L0 = box_lengths(eng.box)
         self.pos_ref = eng.pos.copy()
@@ -417,7 +437,7 @@ class TriaxialRun:
             "consolidation_steps": self.consolidation_steps, "snapshots": self.snapshots,
             "L0": None if self.L0 is None else self.L0.tolist(),
             "last_box": None if self._last_box is None else np.asarray(self._last_box).tolist(),
-            "last_step": self._last_step,
+            "last_step": self._last_step, "probe": self.probe,
         }
 
     def _checkpoint(self) -> None:
@@ -465,6 +485,7 @@ class TriaxialRun:
             "consolidated": None if ref is None else {
                 k: ref[k] for k in ("p", "q", "sxx", "syy", "szz", "unbalanced", "solid_fraction",
                                     "coordination")},
+            "elastic_probe": self.probe,
             "strain_rate": cfg.snapshot_spacing / (self._steps_per_stage() * eng.dt),
             "axial_strain": shear[-1]["axial_strain"] if shear else 0.0,
             "neighbour_rebuilds": int(eng.counters[0]),
