@@ -17,8 +17,10 @@ the continuum (seconds). ``granular-ms demo dem-multiscale`` is the same job.
 """
 
 import argparse
+import sys
 
 from granular_ms.commands.demo import add_dem_arguments, dem_config, report_dem
+from granular_ms.errors import GranularMSError
 from granular_ms.workflows import dem_multiscale
 
 #: The reduced case of the test: 300 spheres to 0.02 axial strain, faster shearing.
@@ -38,7 +40,12 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.reduced:
         vars(args).update(REDUCED)
-    summary = dem_multiscale.run(args.out, dem_config(args))
+    try:
+        summary = dem_multiscale.run(args.out, dem_config(args))
+    except GranularMSError as exc:  # bad input or a failed calibration: one line, no traceback
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"dem_multiscale: {exc}", file=sys.stderr)
+        raise SystemExit(exc.exit_code) from None
     if MPI.COMM_WORLD.rank == 0:
         report_dem(summary, args.out)
     return summary

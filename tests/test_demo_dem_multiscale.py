@@ -70,7 +70,10 @@ def test_reduced_demo_writes_its_files(demo_run):
 def test_reduced_demo_numbers(demo_run):
     demo, _, summary = demo_run
     e = summary["elastic"]
-    assert e["stages_used"] >= 3 and 0 < e["poisson"] < 0.5 and e["shear_modulus"] > 1e6
+    # K, G are the DEM's probe of the consolidated packing, linear within a few %
+    assert e["source"] == "probe" and e["shear_modulus"] == e["probe"]["shear_modulus"]
+    assert e["probe"]["linearity"] < 0.05 and 0 < e["poisson"] < 0.5 and e["shear_modulus"] > 1e6
+    assert summary["linear_part"]["stages"] >= 2
     for cells, pinned in demo.PINNED.items():
         v = summary["variants"][cells]
         for key in ("relative_l2_q", "relative_l2_eps_v", "peak_q_multiscale", "peak_q_direct"):

@@ -43,9 +43,15 @@ def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None
                    help=f"DEM shearing rate as an inertial number (default {d.inertial_number:g})")
     p.add_argument("--block-steps", type=int, default=d.block_steps,
                    help=f"DEM steps per compiled block (default {d.block_steps})")
+    p.add_argument("--elastic", choices=("probe", "fit"), default=d.elastic,
+                   help="K, G from the DEM's small-strain probes of the consolidated packing "
+                   f"(probe) or fitted to the linear part of the shearing (fit) (default {d.elastic})")
+    p.add_argument("--probe-strain", type=float, default=d.probe_strain,
+                   help=f"amplitude of the DEM's elastic probes (default {d.probe_strain:g}; half "
+                   "of it checks linearity)")
     p.add_argument("--elastic-fraction", type=float, default=d.elastic_fraction,
-                   help="linear part for K, G: the stages before q exceeds this fraction of the "
-                   f"peak (default {d.elastic_fraction})")
+                   help="linear part (mu held, and the fit): the stages before q exceeds this "
+                   f"fraction of the peak (default {d.elastic_fraction})")
     p.add_argument("--elastic-range", choices=("hold", "raw"), default=d.elastic_range,
                    help="mu over the linear part: held at its value where the DEM leaves it "
                    f"(hold) or the DEM's from the first stage (raw) (default {d.elastic_range})")
@@ -67,6 +73,7 @@ def dem_config(args):
         snapshot_spacing=args.snapshot_spacing, seed=args.seed,
         inertial_number=args.inertial_number, block_steps=args.block_steps,
         cells=tuple(dict.fromkeys(args.cells)) if args.cells else CELLS,
+        elastic=args.elastic, probe_strain=args.probe_strain,
         elastic_fraction=args.elastic_fraction, elastic_range=args.elastic_range,
         smooth=args.smooth, drive=args.drive, steps_per_stage=args.steps_per_stage,
         linear_solver=args.linear_solver, write_xdmf=args.xdmf)
@@ -78,7 +85,8 @@ def report_dem(summary: dict, out) -> None:
     print(f"DEM: {summary['dem']['n_particles']} spheres, {summary['stages']} stages, "
           f"{'reused from ' + str(out) + '/dem' if summary['dem']['cached'] else 'ran in %.0f s' % summary['wall_time_s']['dem']}; "
           f"K = {e['bulk_modulus'] / 1e6:.4g} MPa, G = {e['shear_modulus'] / 1e6:.4g} MPa "
-          f"(nu = {e['poisson']:.3f}) from stages 0..{e['stages_used'] - 1}")
+          f"(nu = {e['poisson']:.3f}) from the {e['method']}; mu held over stages "
+          f"0..{summary['linear_part']['last_stage']}")
     for cells, v in summary["variants"].items():
         print(f"multiscale, {cells} cell(s): relative L2 difference of q {100 * v['relative_l2_q']:.2f} %, "
               f"of eps_v {100 * v['relative_l2_eps_v']:.2f} %; peak q {v['peak_q_multiscale'] / 1e3:.1f} kPa "

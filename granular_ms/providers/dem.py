@@ -21,6 +21,11 @@ rather than silently reused.
 
 Cells of the sample map to the FE mesh by position: with ``mapping = "cell"`` octant ``k`` of
 the DEM sample ↔ the elements whose centres lie in octant ``k`` of the FE box.
+
+The continuum's elastic constants K, G come from the same run: :func:`dem_elastic_constants`
+reads the small-strain probes of the consolidated packing that the DEM recorded in
+``run.json`` (``elastic_probe``, see :mod:`granular_ms.dem.probe` and
+``docs/dem-elastic-constants.md``).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import json
 import logging
 from pathlib import Path
 
+from granular_ms.errors import InputError
 from granular_ms.providers.cells_field import CellPIVField, field_from_snapshots
 
 log = logging.getLogger(__name__)
@@ -96,4 +102,27 @@ def dem_field(run: str, triaxial: dict | None = None, cells: str = "octants",
                                 source=f"dem {path}", **options)
 
 
-__all__ = ["dem_field"]
+def dem_elastic_constants(run: str | Path):
+    """K and G (Pa) of the DEM run in directory ``run``, from its elastic probe in ``run.json``.
+
+    Returns a :class:`granular_ms.pivs.ElasticConstants` (``method`` names the probe
+    amplitude). A run without a probe (made with ``probe_strain = 0`` or by an older version)
+    is an :class:`~granular_ms.errors.InputError` that says so.
+    """
+    from granular_ms.pivs import ElasticConstants
+
+    info = Path(run) / "run.json"
+    try:
+        probe = json.loads(info.read_text()).get("elastic_probe")
+    except OSError as exc:
+        raise InputError(f"DEM run {info}: {exc.strerror}") from None
+    except json.JSONDecodeError:
+        raise InputError(f"DEM run {info}: not valid JSON") from None
+    if not probe:
+        raise InputError(f"DEM run {info}: no elastic_probe (run the DEM with probe_strain > 0, "
+                         "or take K, G from the fit of the linear part)")
+    return ElasticConstants(bulk=float(probe["bulk_modulus"]), shear=float(probe["shear_modulus"]),
+                            method=f"probe, amplitude {probe['amplitude']:g}")
+
+
+__all__ = ["dem_elastic_constants", "dem_field"]

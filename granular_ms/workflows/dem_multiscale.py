@@ -9,20 +9,26 @@
 2. **PIV histories** per unit cell and of the whole sample (:func:`granular_ms.micro.history.
    piv_histories`): the octants for ``cells = 8``, the whole sample as one cell for
    ``cells = 1`` (the paper's Remark 4). Rank 0 averages, the histories are broadcast.
-3. **Elastic constants** K, G from the linear part of the direct simulation's global history
-   (:func:`granular_ms.pivs.elastic_constants`): the stages before q first exceeds
-   ``elastic_fraction`` × peak q. The dense DEM packing stiffens little and yields early: with
-   stages 0.001 of axial strain apart its q(ε_s) bends from the second increment on, and 0.6 of
-   the peak keeps the first two increments (three stages, the fewest the fit accepts).
-4. **The elastic range.** K and G reproduce the DEM's response over that linear part, so the
-   continuum is elastic there: with ``elastic_range = "hold"`` (default) μ of every cell is
-   held, for γ up to the cell's γ at the last stage of the linear part, at the cell's μ of
-   that stage (the cone through the state where the DEM leaves its linear part); beyond it μ
-   and β follow the DEM, stage by stage, which is what drives the hardening (and softening).
-   ``"raw"`` uses the DEM's μ(γ) from the first stage, whose near-zero initial μ (the
-   consolidated state carries almost no shear) makes the first steps yield at once and puts
-   the continuum one step behind the DEM for the whole linear part. Either choice is written to
-   ``summary.json`` and to the PIV files' ``meta``.
+3. **Elastic constants** K, G (``elastic = "probe"``, default) from the small-strain probes of
+   the consolidated packing that the DEM records before shearing (:mod:`granular_ms.dem.probe`,
+   ``run.json``'s ``elastic_probe``): the contact-level elastic response, independent of how
+   many recorded stages fall in the linear part of the shearing curve. ``elastic = "fit"``
+   fits them instead to the stages before q first exceeds ``elastic_fraction`` × peak q
+   (:func:`granular_ms.pivs.elastic_constants`), which needs at least two stages after the
+   first there: with stages 0.001 of axial strain apart the dense packing's curve bends from
+   the second increment on, so that count depends on the build (see
+   ``docs/dem-elastic-constants.md``).
+4. **The elastic range.** With ``elastic_range = "hold"`` (default) μ of every cell is held,
+   for γ up to the cell's γ at the last stage of the linear part, at the cell's μ of that
+   stage (the cone through the state where the DEM leaves its linear part), so the continuum
+   is elastic where the DEM is; beyond it μ and β follow the DEM, stage by stage, which is
+   what drives the hardening (and softening). The last stage of the linear part is the last
+   stage before the sample's q first exceeds ``elastic_fraction`` × peak q, and at least
+   stage 1 (:func:`linear_part`): it exists whatever the number of stages below the
+   threshold. ``"raw"`` uses the DEM's μ(γ) from the first stage, whose near-zero initial μ
+   (the consolidated state carries almost no shear) makes the first steps yield at once and
+   puts the continuum one step behind the DEM for the whole linear part. Either choice is
+   written to ``summary.json`` and to the PIV files' ``meta``.
 5. **Continuum** — :func:`granular_ms.continuum.meshes.box` of 2 × 2 × 2 trilinear bricks with
    the DEM sample's reference dimensions, confining pressure and final axial strain of the
    DEM, ``steps_per_stage`` load steps per recorded DEM stage; every quadrature point takes μ, β
@@ -56,6 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granular_ms.errors import GranularMSError, InputError
 from granular_ms.pivs import PivHistory, elastic_constants, write_csv
 from granular_ms.workflows.compare import common_axis, relative_l2
 from granular_ms.workflows.parallel import on_root
@@ -65,6 +72,7 @@ log = logging.getLogger(__name__)
 
 CELLS = (8, 1)
 ELASTIC_RANGES = ("hold", "raw")
+ELASTIC_SOURCES = ("probe", "fit")
 #: Cell specs of :func:`granular_ms.micro.cells.cells_from_spec` for each variant.
 CELL_SPECS = {8: "octants", 1: "grid:1,1,1"}
 DIRECT_COLUMNS = ("stage", "eps_a", "eps_s", "eps_v", "p", "q", "mu", "beta", "gamma")
@@ -87,6 +95,7 @@ class DemMultiscaleConfig:
     inertial_number: float = 1e-3
     block_steps: int = 1000
     cells: tuple = CELLS
+    elastic: str = "probe"
     elastic_fraction: float = 0.6
     elastic_range: str = "hold"
     smooth: int = 1
@@ -94,12 +103,16 @@ class DemMultiscaleConfig:
     steps_per_stage: int = 1
     linear_solver: str = "mumps"
     write_xdmf: bool = False
+    probe_strain: float = 1e-4
 
     def __post_init__(self):
         cells = tuple(int(c) for c in self.cells)
         object.__setattr__(self, "cells", cells)
         if not cells or any(c not in CELL_SPECS for c in cells):
             raise ValueError(f"dem multiscale: cells must be among {tuple(CELL_SPECS)}, found {self.cells}")
+        if self.elastic not in ELASTIC_SOURCES:
+            raise ValueError(f"dem multiscale: elastic must be one of {ELASTIC_SOURCES}, "
+                             f"found {self.elastic!r}")
         if self.elastic_range not in ELASTIC_RANGES:
             raise ValueError(f"dem multiscale: elastic_range must be one of {ELASTIC_RANGES}, "
                              f"found {self.elastic_range!r}")
@@ -117,7 +130,8 @@ class DemMultiscaleConfig:
         return TriaxialConfig(n_particles=self.particles, confining=self.confining,
                               axial_strain=self.axial_strain, seed=self.seed,
                               snapshot_spacing=self.snapshot_spacing,
-                              inertial_number=self.inertial_number, block_steps=self.block_steps)
+                              inertial_number=self.inertial_number, block_steps=self.block_steps,
+                              probe_strain=self.probe_strain)
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "cells": list(self.cells)}
@@ -171,8 +185,12 @@ class Upscaled:
     elastic: object  # pivs.ElasticConstants
     lengths: tuple
     axial_strain: np.ndarray  # (s,) axial strain of each recorded stage
-    elastic_stages: int
+    elastic_stages: int  # stages of the linear part (0..elastic_stages-1)
     grid_shapes: dict  # cells -> (nx, ny, nz)
+    q_threshold: float = float("nan")  # Pa, the q that ends the linear part
+    fit: object = None  # pivs.ElasticConstants of the linear part, None if it has too few stages
+    fit_error: str | None = None  # why there is no fit
+    early_slope: dict = dataclasses.field(default_factory=dict)
 
 
 def upscale(run_dir: str | Path, cfg: DemMultiscaleConfig) -> Upscaled:
@@ -192,16 +210,62 @@ def upscale(run_dir: str | Path, cfg: DemMultiscaleConfig) -> Upscaled:
             hist = {k: h.smoothed(cfg.smooth) for k, h in hist.items()}
         histories[c], shapes[c] = hist, grid_shape(cells)
     glob = histories[cfg.cells[0]][GLOBAL]
-    elastic = elastic_constants(glob, cfg.elastic_fraction * float(np.nanmax(glob.q)))
-    end = elastic.stages_used  # stages 0..end-1 are the linear part
+    threshold = cfg.elastic_fraction * float(np.nanmax(glob.q))
+    end = linear_part(glob, threshold)  # stages 0..end-1 are the linear part
+    fit = _fit_or_reason(glob, threshold)
+    if cfg.elastic == "probe":
+        from granular_ms.providers.dem import dem_elastic_constants
+
+        elastic = dem_elastic_constants(run_dir)
+    elif isinstance(fit, str):
+        raise InputError(f"DEM run {run_dir}: {fit}; the probe of the consolidated packing "
+                         "(elastic = probe) does not depend on it")
+    else:
+        elastic = dataclasses.replace(fit, method=f"fit of stages 0..{fit.stages_used - 1} ({fit.method})")
     if cfg.elastic_range == "hold":
         histories = {c: {k: hold_elastic_range(h, end) for k, h in hist.items()}
                      for c, hist in histories.items()}
     axial = np.array([float(s.meta.get("axial_strain", np.nan)) for s in snaps])
-    log.info("elastic constants from stages 0..%d (q <= %.4g Pa): K = %.5g Pa, G = %.5g Pa, nu = %.4f",
-             end - 1, elastic.q_max, elastic.bulk, elastic.shear, elastic.poisson)
+    log.info("elastic constants (%s): K = %.5g Pa, G = %.5g Pa, nu = %.4f; linear part: stages "
+             "0..%d (q <= %.4g Pa)", elastic.method, elastic.bulk, elastic.shear, elastic.poisson,
+             end - 1, threshold)
     return Upscaled(histories, histories[cfg.cells[0]][GLOBAL], elastic, tuple(float(v) for v in ref.lengths),
-                    axial, end, shapes)
+                    axial, end, shapes, q_threshold=threshold,
+                    fit=None if isinstance(fit, str) else fit,
+                    fit_error=fit if isinstance(fit, str) else None, early_slope=_early_slope(glob))
+
+
+def linear_part(history: PivHistory, q_threshold: float) -> int:
+    """Number of stages of the linear part: up to the last stage before q first exceeds
+    ``q_threshold`` (Pa), and at least stages 0 and 1, so that it exists however few stages
+    lie below the threshold. A history of one stage has no linear part (InputError)."""
+    if history.num_stages < 2:
+        raise InputError(f"PIV history {history.region}: {history.num_stages} stage(s); the "
+                         "multiscale model needs at least 2")
+    above = np.flatnonzero(~(history.q <= q_threshold))
+    first_above = int(above[0]) if above.size else history.num_stages
+    return max(first_above, 2)
+
+
+def _fit_or_reason(history: PivHistory, q_threshold: float):
+    """The fit of the linear part, or why there is none (a one-line reason)."""
+    try:
+        return elastic_constants(history, q_threshold)
+    except GranularMSError as exc:
+        return str(exc)
+
+
+def _early_slope(history: PivHistory) -> dict:
+    """Secant moduli of the first recorded increment of the shearing (for comparison)."""
+    d_sig, d_eps = history.stress[1] - history.stress[0], history.strain[1] - history.strain[0]
+    if not (np.all(np.isfinite(d_sig)) and np.all(np.isfinite(d_eps))):
+        return {}
+    from granular_ms import tensors
+
+    dq = float(history.q[1] - history.q[0])
+    es = float(tensors.deviatoric_strain(d_eps))
+    return {"stage": int(history.stage[1]), "d_q": dq, "d_eps_s": es,
+            "shear_modulus": dq / (3 * es) if es > 0 else None}
 
 
 def hold_elastic_range(history: PivHistory, stages: int) -> PivHistory:
@@ -317,9 +381,9 @@ def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=
     t0 = time.perf_counter()
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-    dem = on_root(comm, lambda: ensure_dem_run(out / "dem", cfg.dem_config()), "the DEM run")
+    dem = _on_root(comm, lambda: ensure_dem_run(out / "dem", cfg.dem_config()), "the DEM run")
     t_dem = time.perf_counter() - t0
-    up = on_root(comm, lambda: upscale(out / "dem", cfg), "the PIV extraction")
+    up = _on_root(comm, lambda: upscale(out / "dem", cfg), "the PIV extraction")
     t_up = time.perf_counter() - t0 - t_dem
     direct = direct_curves(up.global_history, up.axial_strain)
 
@@ -368,9 +432,11 @@ def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=
                                         "axial_strain_at_peak_q", "max_inertial_number",
                                         "max_unbalanced_force", "cached")},
         "stages": int(len(up.axial_strain)),
-        "elastic": {"bulk_modulus": up.elastic.bulk, "shear_modulus": up.elastic.shear,
-                    "poisson": up.elastic.poisson, "stages_used": up.elastic.stages_used,
-                    "q_max": up.elastic.q_max, "method": up.elastic.method},
+        "elastic": _elastic_summary(up, cfg, dem.get("elastic_probe")),
+        "linear_part": {"stages": up.elastic_stages, "last_stage": up.elastic_stages - 1,
+                        "q_threshold": up.q_threshold,
+                        "rule": "stages before q first exceeds elastic_fraction x peak q, "
+                                "at least stages 0 and 1"},
         "elastic_range": cfg.elastic_range,
         "peak_q_direct": float(np.nanmax(direct["q"])),
         "variants": variants,
@@ -382,6 +448,39 @@ def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=
     return summary
 
 
+def _on_root(comm, fn, what: str):
+    """:func:`on_root`, with the package's own errors raised as themselves on every rank, so
+    that a bad input or a failed calibration ends in its one-line message."""
+    def guarded():
+        try:
+            return fn(), None
+        except GranularMSError as exc:
+            return None, exc
+    value, error = on_root(comm, guarded, what)
+    if error is not None:
+        raise error
+    return value
+
+
+def _elastic_summary(up: Upscaled, cfg: DemMultiscaleConfig, probe: dict | None) -> dict:
+    """The elastic constants used, and the other measurements of them for comparison."""
+    e = up.elastic
+    out = {"source": cfg.elastic, "method": e.method, "bulk_modulus": e.bulk,
+           "shear_modulus": e.shear, "young_modulus": e.young, "poisson": e.poisson}
+    if probe:
+        out["probe"] = {k: probe[k] for k in ("amplitude", "bulk_modulus", "shear_modulus",
+                                              "young_modulus", "poisson", "linearity",
+                                              "love_weber_mismatch")}
+        out["probe"]["amplitudes"] = [{k: a[k] for k in ("amplitude", "bulk_modulus", "shear_modulus")}
+                                      for a in probe["amplitudes"]]
+    f = up.fit
+    out["fit"] = ({"bulk_modulus": f.bulk, "shear_modulus": f.shear, "poisson": f.poisson,
+                   "stages_used": f.stages_used, "q_max": f.q_max} if f is not None else
+                  {"error": up.fit_error})
+    out["early_slope"] = up.early_slope
+    return out
+
+
 def _range_note(cfg: DemMultiscaleConfig) -> str:
     return " (μ held over the linear part)" if cfg.elastic_range == "hold" else ""
 
@@ -391,6 +490,6 @@ def write_pivs(directory: Path, histories: dict) -> list[Path]:
     return [write_csv(directory / f"{key}.csv", h) for key, h in histories.items()]
 
 
-__all__ = ["CELLS", "CELL_SPECS", "DemMultiscaleConfig", "Upscaled", "compare", "direct_curves",
-           "ensure_dem_run", "hold_elastic_range", "run", "solve_continuum", "upscale",
-           "write_pivs"]
+__all__ = ["CELLS", "CELL_SPECS", "DemMultiscaleConfig", "ELASTIC_SOURCES", "Upscaled", "compare",
+           "direct_curves", "ensure_dem_run", "hold_elastic_range", "linear_part", "run",
+           "solve_continuum", "upscale", "write_pivs"]
