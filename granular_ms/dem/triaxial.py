@@ -12,6 +12,9 @@ Protocol (z is the axial direction; stresses tension positive, σ_c given as a m
    criterion is looser). Then friction is set to the contact law's ``μ_p`` and the sample is
    held until every wall stress is within ``stress_tolerance`` of σ_c and the unbalanced-force
    ratio is below ``unbalanced_tolerance``. This state is the **reference stage** (stage 0).
+   **Elastic probe**: a copy of it is probed with small strain increments of amplitude
+   ``probe_strain`` and half of it (:mod:`granular_ms.dem.probe`; 0 = no probe), which gives the
+   packing's K, G, E and ν; the shearing starts from the unprobed state.
 3. **Shearing**: the z walls approach each other at a constant axial strain rate
    ``ε̇ = I · sqrt(σ_c / ρ) / d50`` (``I = inertial_number``), the four lateral walls stay
    servo-controlled at σ_c; until the axial strain ``(L_z0 − L_z) / L_z0`` reaches
@@ -36,7 +39,9 @@ consolidation) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_ste
 ``shear_steps``, ``dt``, ``wall_time_s``, ``particle_steps_per_s`` = n × steps / wall time,
 ``peak_q`` (Pa), ``peak_mu``, ``axial_strain_at_peak_q``, ``final_mu``, ``final_eps_v``,
 ``max_inertial_number`` and ``max_unbalanced_force`` over the shearing blocks,
-``final_unbalanced_force``, the consolidated state, the contact law and the configuration). :meth:`TriaxialRun.resume` continues from the checkpoint and
+``final_unbalanced_force``, the consolidated state, ``elastic_probe`` (K, G, E, ν, the
+increments, unbalanced forces and amplitudes of the probes; None without a probe), the contact
+law and the configuration). :meth:`TriaxialRun.resume` continues from the checkpoint and
 gives bit-identical results: blocks are scheduled on absolute step numbers and the engine is
 serial (one rank), hence deterministic for a seed.
 """
