@@ -39,6 +39,7 @@ def run_triaxial(args) -> int:
                 consolidation_friction=args.consolidation_friction,
                 local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
                 block_steps=args.block_steps, dt_factor=args.dt_factor,
+                probe_strain=args.probe_strain,
             )
         except ValueError as exc:
             log.error("%s", exc)
@@ -89,6 +90,9 @@ def register(sub) -> None:
                    help="local (Cundall) damping while shearing (default 0.1)")
     t.add_argument("--dt-factor", type=float, default=0.1,
                    help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
+    t.add_argument("--probe-strain", type=float, default=1e-4, metavar="A",
+                   help="amplitude of the elastic probes of the consolidated packing (K, G, E, nu "
+                   "in run.json; half of it checks linearity; 0: none) (default 1e-4)")
     t.add_argument("--block-steps", type=int, default=1000,
                    help="steps per compiled block between Python checks (default 1000)")
     t.add_argument("--stop-after-steps", type=int, default=None, metavar="N",
