@@ -68,3 +68,29 @@ def test_the_demo_command_reports_it_without_a_traceback(coarse, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "only 1 stage(s) after the first" in err and "Traceback" not in err
+
+
+def _history(q_kpa):
+    from granular_ms.pivs import PivHistory
+
+    s = len(q_kpa)
+    eps = np.zeros((s, 3, 3))
+    eps[:, 2, 2] = -np.arange(s) * 1e-3
+    sig = np.tile(-1e5 * np.eye(3), (s, 1, 1))
+    sig[:, 2, 2] -= np.asarray(q_kpa, float) * 1e3
+    return PivHistory.from_tensors("global", np.arange(s), eps, sig)
+
+
+@pytest.mark.parametrize("q_kpa, stages", [
+    ([0, 30, 50, 90, 100], 3),   # two stages after the first below 60 kPa
+    ([0, 40, 80, 90, 100], 2),   # one
+    ([0, 80, 90, 100], 2),       # none: the hold still reaches stage 1
+    ([0, 10, 20, 30], 4),        # all
+])
+def test_linear_part_exists_whatever_the_count_below_the_threshold(q_kpa, stages):
+    assert dem_multiscale.linear_part(_history(q_kpa), 60e3) == stages
+
+
+def test_linear_part_of_a_single_stage_is_one_line():
+    with pytest.raises(InputError, match="1 stage"):
+        dem_multiscale.linear_part(_history([0]), 60e3)
