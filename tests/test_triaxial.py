@@ -162,11 +162,12 @@ def test_config_run_writes_curves_summary_and_fields(shared_tmp):
 
 
 def test_bad_configuration_names_the_field():
-    with pytest.raises(config.ConfigError, match=r"unknown key\(s\) \['confinig'\] in \[loading\]"):
-        config.from_dict({"mesh": {}, "material": {"shear_modulus": G}, "provider": {"name": "constant"},
+    mesh = {"kind": "cylinder", "diameter": D, "height": H, "size": 0.004}
+    with pytest.raises(config.ConfigError, match=r"\[loading\] confinig: unknown key"):
+        config.from_dict({"mesh": mesh, "material": {"shear_modulus": G}, "provider": {"name": "constant"},
                           "loading": {"confinig": 1.0, "axial_strain": 0.1, "steps": 2}})
-    with pytest.raises(config.ConfigError, match="shear_modulus must be > 0"):
-        config.from_dict({"mesh": {}, "material": {"shear_modulus": -1.0}, "provider": {"name": "constant"},
+    with pytest.raises(config.ConfigError, match=r"\[material\] shear_modulus = -1.0: must be > 0 \(Pa\)"):
+        config.from_dict({"mesh": mesh, "material": {"shear_modulus": -1.0}, "provider": {"name": "constant"},
                           "loading": {"confining": 1.0, "axial_strain": 0.1, "steps": 2}})
 
 

@@ -27,12 +27,13 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
-from granular_ms import tensors
+from granular_ms import config_keys, tensors
 from granular_ms.continuum import compat, drucker_prager, linear_solver
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
-from granular_ms.errors import ComputationError
+from granular_ms.errors import ComputationError, InputError
 from granular_ms.providers.base import PIVField, PointQuery
+from granular_ms.validation import check_fields
 
 logger = logging.getLogger(__name__)
 
@@ -51,10 +52,7 @@ class Material:
     poisson: float = 0.3
 
     def __post_init__(self):
-        if not self.shear_modulus > 0:
-            raise ValueError(f"[material] shear_modulus must be > 0 Pa, found {self.shear_modulus!r}")
-        if not -1.0 < self.poisson < 0.5:
-            raise ValueError(f"[material] poisson must lie in (-1, 0.5), found {self.poisson!r}")
+        check_fields(self, config_keys.MATERIAL, "material")
 
     @property
     def bulk_modulus(self) -> float:
@@ -78,20 +76,12 @@ class Loading:
     schedule: tuple | None = None
 
     def __post_init__(self):
-        if not self.confining >= 0:
-            raise ValueError(f"[loading] confining must be >= 0 Pa (a magnitude), found {self.confining!r}")
-        if not self.axial_strain > 0:
-            raise ValueError(f"[loading] axial_strain must be > 0 (a magnitude), found {self.axial_strain!r}")
-        if int(self.steps) != self.steps or self.steps < 1:
-            raise ValueError(f"[loading] steps must be a positive integer, found {self.steps!r}")
-        if self.platens not in PLATENS:
-            raise ValueError(f"[loading] platens must be one of {PLATENS}, found {self.platens!r}")
+        check_fields(self, config_keys.LOADING, "loading")
         if self.schedule is not None:
             sched = tuple(float(v) for v in self.schedule)
             object.__setattr__(self, "schedule", sched)
-            if len(sched) != self.steps or not all(b > a for a, b in zip((0.0,) + sched, sched)) \
-                    or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
-                raise ValueError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
+            if len(sched) != self.steps or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
+                raise InputError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
                                  f"ending at axial_strain = {self.axial_strain!r}, found {list(sched)}")
 
     def axial_strains(self) -> np.ndarray:
@@ -113,10 +103,7 @@ class SolverOptions:
     displacement_degree: int | None = None  # default: 1 on hexahedra, 2 on tetrahedra
 
     def __post_init__(self):
-        if self.linear not in linear_solver.LINEAR_SOLVERS:
-            raise ValueError(f"[solver] linear must be one of {linear_solver.LINEAR_SOLVERS}, found {self.linear!r}")
-        if self.tangent not in drucker_prager.TANGENTS:
-            raise ValueError(f"[solver] tangent must be one of {drucker_prager.TANGENTS}, found {self.tangent!r}")
+        check_fields(self, config_keys.SOLVER, "solver")
 
 
 @dataclass
