@@ -1,17 +1,34 @@
-"""The ``granular-ms`` command line: a thin layer over the public API."""
+"""The ``granular-ms`` command line: a thin layer over the public API.
+
+Errors are reported here, once, for every command: a granular-ms error (bad input, exit 2;
+failed computation, exit 1) or a system error (``OSError``, exit 1) as one line
+``granular-ms COMMAND: error: MESSAGE`` (the traceback only with ``-v``), Ctrl-C as
+``granular-ms COMMAND: interrupted`` (exit 130), anything else — a bug — with its traceback
+(exit 1). Under ``mpirun`` the ranks agree on the outcome before they exit: the first rank with
+a message prints it and every rank exits with the worst code; a rank whose peers do not answer
+(they wait in a collective it will never join) prints its message and ends the job with
+``MPI_Abort``, so no rank is left waiting. ``docs/errors-and-outputs.md`` has the details.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import io
 import logging
+import os
 import sys
+import traceback
 
 from granular_ms import __version__
 from granular_ms.errors import GranularMSError
 
 #: Sub-command modules under ``granular_ms.commands``, in the order ``--help`` lists them.
 COMMANDS = ("info", "triaxial", "pivs", "dem", "dic", "demo")
+
+#: Environment variables in which MPI launchers give the number of ranks.
+_SIZE_VARIABLES = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,34 +38,116 @@ def build_parser() -> argparse.ArgumentParser:
         "3D-DIC) feeding a FEniCSx Drucker-Prager continuum.",
     )
     parser.add_argument("--version", action="version", version=f"granular-ms {__version__}")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="log at DEBUG level; tracebacks with error messages")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"granular_ms.commands.{name}").register(sub)
     return parser
 
 
+def _mpi_world():
+    """``MPI.COMM_WORLD`` when this process is one of several MPI ranks, else None."""
+    sizes = [os.environ.get(v, "") for v in _SIZE_VARIABLES]
+    if not any(s.isdigit() and int(s) > 1 for s in sizes):
+        return None
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD if MPI.COMM_WORLD.size > 1 else None
+
+
+def _parse(parser: argparse.ArgumentParser, argv, comm) -> argparse.Namespace:
+    """Parse ``argv``; under MPI only rank 0 prints usage errors (every rank exits)."""
+    if comm is None or comm.rank == 0:
+        return parser.parse_args(argv)
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        return parser.parse_args(argv)
+
+
+def _report(exc: BaseException, args) -> tuple[int, callable]:
+    """Exit code and a function printing the message for ``exc``."""
+    name = args.command
+    log = logging.getLogger("granular_ms")
+
+    def line(text):
+        def show():
+            if args.verbose:
+                log.error("traceback", exc_info=(type(exc), exc, exc.__traceback__))
+            print(f"granular-ms {name}: {text}", file=sys.stderr, flush=True)
+        return show
+
+    def bug():
+        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+        print(f"granular-ms {name}: internal error ({type(exc).__name__}); please report it "
+              "with the traceback above", file=sys.stderr, flush=True)
+
+    if isinstance(exc, KeyboardInterrupt):
+        return 130, line("interrupted")
+    if isinstance(exc, GranularMSError):
+        cause = exc.__cause__
+        if getattr(exc, "unexpected", False) and cause is not None and not isinstance(cause, OSError):
+            return 1, bug
+        return exc.exit_code, line(f"error: {exc}")
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return 1, line(f"error: {where}{exc.strerror or exc}")
+    return 1, bug
+
+
+def _finish(comm, code: int, show, agreement) -> int:
+    """Agree with the other ranks on the outcome, print once, exit with the worst code."""
+    from granular_ms.workflows import parallel
+
+    if agreement is None:
+        side = parallel.side_comm(comm)
+        agreement = parallel.agree(side, code, show is not None,
+                                   None if code == 0 else parallel.FAILURE_WAIT)
+    if agreement is None:
+        # the others wait in a collective this rank will never join: end the job
+        if show is not None:
+            show()
+        sys.stdout.flush()
+        comm.Abort(code or 1)
+    if show is not None and agreement.reporter == comm.rank:
+        show()
+    return agreement.code
+
+
 def main(argv: list[str] | None = None) -> int:
+    comm = _mpi_world()
+    if comm is not None:
+        from granular_ms.workflows import parallel
+
+        parallel.side_comm(comm)  # collective: every rank makes it now, at the same point
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parse(parser, argv, comm)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
     if not getattr(args, "func", None):
-        parser.print_help()
+        if comm is None or comm.rank == 0:
+            parser.print_help()
         return 2
+    from granular_ms import interrupts
+    from granular_ms.workflows.parallel import PeerFailure
+
+    code, show, agreement = 0, None, None
     try:
-        return int(args.func(args) or 0)
-    except GranularMSError as exc:
-        # a problem the user can fix: one line, the traceback only with -v
-        if args.verbose:
-            logging.getLogger("granular_ms").exception("traceback")
-        print(f"granular-ms {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"granular-ms {args.command}: interrupted", file=sys.stderr)
-        return 130
+        with interrupts.installed():
+            code = int(args.func(args) or 0)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
+        code, show = _report(exc, args)
+        agreement = getattr(exc, "granular_ms_agreement", None)
+        if isinstance(exc, PeerFailure):
+            show = None  # the rank that failed reports it
+    if comm is None:
+        if show is not None:
+            show()
+        return code
+    return _finish(comm, code, show, agreement)
 
 
 if __name__ == "__main__":

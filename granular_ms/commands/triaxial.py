@@ -2,20 +2,42 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from granular_ms.errors import InputError
+
+
+def load_config(path: str):
+    """The run configuration, with a file that cannot be read named in one line."""
+    from granular_ms import config
+
+    try:
+        return config.load(path)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte {exc.start}): a TOML file is UTF-8") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not a configuration file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the configuration: {exc.strerror or exc}") from None
+
 
 def run(args) -> int:
-    from granular_ms import config
-    from granular_ms.multiscale import run_triaxial
-
-    cfg = config.load(args.config)
-    summary = run_triaxial(cfg, out_dir=args.out)
     from mpi4py import MPI
 
-    if MPI.COMM_WORLD.rank == 0:
+    from granular_ms.multiscale import run_triaxial
+    from granular_ms.staging import staged
+
+    comm = MPI.COMM_WORLD
+    cfg = load_config(args.config)
+    out = Path(args.out) if args.out else cfg.output_dir
+    option = "--out" if args.out else f"{args.config}: [output] dir"
+    with staged(out, comm=comm, option=option, inputs=[args.config]) as stage:
+        summary = run_triaxial(cfg, comm, out_dir=stage)
+    if comm.rank == 0:
         print(f"peak q = {summary['peak_q']:.6g} Pa, final q = {summary['final_q']:.6g} Pa, "
               f"{summary['steps']} steps, {summary['newton_iterations']} Newton iterations, "
               f"{summary['wall_time_s']:.1f} s on {summary['ranks']} rank(s); "
-              f"results in {args.out or cfg.output_dir}/")
+              f"results in {out}/")
     return 0
 
 

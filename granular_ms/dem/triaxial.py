@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_ms import tensors
+from granular_ms import interrupts, tensors
 from granular_ms.atomic import atomic_write
 from granular_ms.dem.checkpoint import load_checkpoint, save_checkpoint
 from granular_ms.dem.engine import Engine, stable_time_step
@@ -62,6 +62,7 @@ from granular_ms.dem.packing import RadiusDistribution, loose_packing
 from granular_ms.dem.params import parameter_set
 from granular_ms.dem.snapshots import engine_snapshot
 from granular_ms.dem.walls import box_lengths, wall_areas, wall_pushes
+from granular_ms.errors import ComputationError
 
 log = logging.getLogger(__name__)
 
@@ -264,7 +265,8 @@ class TriaxialRun:
     # ------------------------------------------------------------------ running
     def _block(self, nsteps: int) -> dict:
         t0 = time.perf_counter()
-        self.engine.run(nsteps)
+        with interrupts.deferred():  # Ctrl-C stops the run between compiled blocks
+            self.engine.run(nsteps)
         self.kernel_time += time.perf_counter() - t0
         row = self.measure()
         self.history.append(row)
@@ -313,7 +315,7 @@ class TriaxialRun:
                     self._start_shear(row)
                     break
             elif eng.step_count >= cfg.max_consolidation_steps:
-                raise RuntimeError(
+                raise ComputationError(
                     f"isotropic consolidation did not converge in {eng.step_count} steps "
                     f"(wall stress error {self._wall_errors().max():.3g}, unbalanced force "
                     f"{row['unbalanced']:.3g}); raise max_consolidation_steps or loosen the tolerances")

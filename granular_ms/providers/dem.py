@@ -29,6 +29,7 @@ import json
 import logging
 from pathlib import Path
 
+from granular_ms.errors import ComputationError
 from granular_ms.providers.cells_field import CellPIVField, field_from_snapshots
 
 log = logging.getLogger(__name__)
@@ -77,7 +78,7 @@ def _on_rank_zero(fn) -> None:
             error = f"{type(exc).__name__}: {exc}"
     error = comm.bcast(error, root=0)
     if error is not None:
-        raise RuntimeError(f"provider 'dem': the DEM run failed on rank 0: {error}")
+        raise ComputationError(f"provider 'dem': the DEM run failed on rank 0: {error}")
 
 
 def dem_field(run: str, triaxial: dict | None = None, cells: str = "octants",

@@ -1,48 +1,143 @@
-"""Serial work inside an MPI run: do it on rank 0, let the other ranks wait without spinning.
+"""Serial work inside an MPI run, and ranks agreeing that a run failed.
 
 The built-in DEM is serial. Under ``mpirun -n N`` rank 0 runs it while the other ranks wait in
 :func:`on_root`, which polls a non-blocking barrier with short sleeps: a blocking ``bcast``
 would busy-poll and take a core from the DEM on a small machine. The result (anything
-picklable) or the error is then broadcast, so every rank returns the same value or raises
-:class:`RootError` (on one rank too, so that callers see one error type).
+picklable) or the error is then broadcast, so every rank returns the same value or raises.
+
+:func:`agree` is how ranks learn that one of them failed: every rank posts its exit code in a
+non-blocking reduction on a communicator of its own (:func:`side_comm`, so that it cannot be
+confused with the application's collectives) and waits for the others, a failing rank only
+for a bounded time: if the others do not arrive they are stuck in a collective the failing
+rank will never join, and the caller ends the job (``Abort``).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TypeVar
+
+from granular_ms.errors import GranularMSError
 
 T = TypeVar("T")
 
 #: Seconds between two polls of a waiting rank.
 POLL = 0.05
+#: Seconds a failing rank waits for the others to report before the job is ended.
+FAILURE_WAIT = 3.0
 
 
-class RootError(RuntimeError):
-    """The work done on rank 0 failed; the message carries rank 0's error."""
+class RootError(GranularMSError, RuntimeError):
+    """Work done on rank 0 failed; raised on the ranks that did not do it.
+
+    ``exit_code`` is the original error's. ``unexpected`` is true when the original was not a
+    granular-ms error (a bug, or a failure of the system such as a full disk).
+    """
+
+    def __init__(self, message: str, exit_code: int = 1, unexpected: bool = False):
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.unexpected = unexpected
+
+
+class PeerFailure(GranularMSError):
+    """Another rank failed and reports it; this rank stops without a message of its own."""
+
+    def __init__(self, exit_code: int, rank: int):
+        super().__init__(f"rank {rank} failed")
+        self.exit_code = exit_code
+        self.rank = rank
+
+
+def _wait(request, timeout: float | None) -> bool:
+    """Poll ``request`` with short sleeps; false when ``timeout`` seconds pass first."""
+    t0 = time.monotonic()
+    while not request.Test():
+        if timeout is not None and time.monotonic() - t0 > timeout:
+            return False
+        time.sleep(POLL)
+    return True
 
 
 def on_root(comm, fn: Callable[[], T], what: str = "work on rank 0") -> T:
-    """``fn()`` on rank 0 of ``comm``; every rank returns its result (or raises RootError)."""
-    result, error, original = None, None, None
+    """``fn()`` on rank 0 of ``comm``; every rank returns its result, or raises.
+
+    A granular-ms error of ``fn`` is re-raised as it is on rank 0 and as a :class:`RootError`
+    with the same message and exit code on the other ranks. Any other exception becomes a
+    :class:`RootError` naming ``what`` on every rank, chained to the original on rank 0.
+    """
     if comm is None or comm.size == 1:
         try:
             return fn()
+        except (GranularMSError, KeyboardInterrupt):
+            raise
         except Exception as exc:
-            raise RootError(f"{what} failed: {type(exc).__name__}: {exc}") from exc
+            raise RootError(f"{what} failed: {type(exc).__name__}: {exc}", 1, True) from exc
+    result, error, original = None, None, None
     if comm.rank == 0:
         try:
             result = fn()
-        except Exception as exc:  # re-raised on every rank below
-            error, original = f"{type(exc).__name__}: {exc}", exc
-    request = comm.Ibarrier()
-    while not request.Test():
-        time.sleep(POLL)
+        except GranularMSError as exc:  # re-raised on every rank below
+            error, original = (str(exc), exc.exit_code, False), exc
+        except Exception as exc:
+            error, original = (f"{what} failed on rank 0: {type(exc).__name__}: {exc}", 1, True), exc
+    _wait(comm.Ibarrier(), None)
     result, error = comm.bcast((result, error) if comm.rank == 0 else None, root=0)
     if error is not None:
-        raise RootError(f"{what} failed on rank 0: {error}") from original
+        message, code, unexpected = error
+        if comm.rank == 0 and not unexpected:
+            raise original
+        raise RootError(message, code, unexpected) from original
     return result
 
 
-__all__ = ["POLL", "RootError", "on_root"]
+_SIDE: dict = {}
+_ABANDONED: list = []
+
+
+def side_comm(comm):
+    """A duplicate of ``comm`` kept for :func:`agree` (collective on its first call)."""
+    key = comm.py2f()
+    if key not in _SIDE:
+        _SIDE[key] = comm.Dup()
+    return _SIDE[key]
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """What the ranks agreed on: the worst exit code and the first rank with a message."""
+
+    code: int
+    reporter: int | None
+
+
+def agree(comm, code: int, has_message: bool, timeout: float | None) -> Agreement | None:
+    """Every rank of ``comm`` (a :func:`side_comm`) gives its exit code; returns the largest
+    one and the lowest rank that has a message to print, or None when the other ranks did not
+    all arrive within ``timeout`` seconds (``None``: wait for them)."""
+    import numpy as np
+    from mpi4py import MPI
+
+    mine = np.array([code, comm.size - comm.rank if has_message else 0], dtype=np.int64)
+    worst = np.zeros(2, dtype=np.int64)
+    request = comm.Iallreduce(mine, worst, op=MPI.MAX)
+    if not _wait(request, timeout):
+        # MPI may still write into the buffers: keep them alive until the process ends
+        _ABANDONED.append((request, mine, worst))
+        return None
+    return Agreement(int(worst[0]), comm.size - int(worst[1]) if worst[1] else None)
+
+
+def world():
+    """``MPI.COMM_WORLD``, or None when mpi4py is not installed."""
+    try:
+        from mpi4py import MPI
+    except ImportError:  # pragma: no cover - Debian's python3-mpi4py is a dependency
+        return None
+    return MPI.COMM_WORLD
+
+
+__all__ = ["Agreement", "FAILURE_WAIT", "POLL", "PeerFailure", "RootError", "agree", "on_root",
+           "side_comm", "world"]
