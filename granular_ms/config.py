@@ -192,7 +192,7 @@ def check_size(config: RunConfig, ranks: int = 1, available_mb: float | None = N
     size = estimate.continuum_size(config.mesh, config.solver.displacement_degree)
     need = estimate.continuum_resources(size, config.loading.steps, config.solver.linear, ranks)
     key = "size" if config.mesh["kind"] == "cylinder" else ("cells" if config.mesh["kind"] == "box" else "x")
-    estimate.check_memory(need, where(config.source, "mesh", key, config.mesh.get(key)), available_mb)
+    estimate.check_resources(need, where(config.source, "mesh", key, config.mesh.get(key)), available_mb)
 
 
 __all__ = ["ConfigError", "RunConfig", "check_size", "from_dict", "load", "well_posed"]

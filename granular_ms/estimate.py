@@ -41,9 +41,10 @@ sphere (state arrays, neighbour list with skin, contact springs and snapshots in
 from the particle steps per second of the engine (:data:`DEM_PARTICLE_STEPS_PER_S`, measured with
 ``granular-ms dem triaxial`` on this machine) times the step count of the protocol's estimate.
 
-:func:`check_memory` compares an estimate with ``MemAvailable`` of ``/proc/meminfo`` and raises
-:class:`~granular_ms.errors.InputError` when the run cannot fit; the command lines skip the check
-with ``--no-size-check``.
+:func:`check_resources` compares an estimate with ``MemAvailable`` of ``/proc/meminfo`` and raises
+:class:`~granular_ms.errors.InputError` when the run cannot fit, or would take more than
+:data:`MAX_SECONDS` (30 days); ``granular-ms triaxial`` and ``granular-ms dem triaxial`` skip
+the check with ``--no-size-check``.
 """
 
 from __future__ import annotations
@@ -203,11 +204,17 @@ def continuum_resources(size: MeshSize, steps: int, linear: str = "mumps", ranks
     return Resources(what, memory, steps * ITERATIONS_PER_STEP * per_iteration)
 
 
-#: Memory of the DEM process without particles, MB, and per particle, bytes.
-DEM_BASE_MB = 0.0
-DEM_BYTES_PER_PARTICLE = 0.0
-#: Particle steps per second of the built-in DEM (one core).
-DEM_PARTICLE_STEPS_PER_S = 1.0
+#: Memory of the DEM process without particles, MB (interpreter, numpy, numba), and per
+#: particle, bytes: 470 B were measured on loose packings of 8000 → 64000 spheres; a dense
+#: packing holds about three times more contact pairs, hence the margin.
+DEM_BASE_MB = 128.0
+DEM_BYTES_PER_PARTICLE = 2048.0
+#: Particle steps per second of the built-in DEM on one core of this machine: 4.9e6 on loose
+#: packings of 8000 and 64000 spheres, 2.2e6 for a whole 120-sphere triaxial (dense, small).
+DEM_PARTICLE_STEPS_PER_S = 2.0e6
+#: Consolidation steps of the triaxial protocol: 36 000 measured for 120 spheres; taken to grow
+#: with the sample's width in diameters, n^(1/3).
+DEM_CONSOLIDATION_STEPS = 36_000
 
 
 def dem_resources(particles: int, steps: float) -> Resources:
@@ -215,6 +222,18 @@ def dem_resources(particles: int, steps: float) -> Resources:
     memory = DEM_BASE_MB + particles * DEM_BYTES_PER_PARTICLE / 2 ** 20
     return Resources(f"DEM of {particles:,} spheres, about {steps:,.0f} steps", memory,
                      particles * steps / DEM_PARTICLE_STEPS_PER_S)
+
+
+def dem_triaxial_resources(config) -> Resources:
+    """Memory and time of a :class:`~granular_ms.dem.triaxial.TriaxialConfig` run: the
+    consolidation steps (see :data:`DEM_CONSOLIDATION_STEPS`) plus the shearing steps
+    ε_a / (ε̇ Δt), with ε̇ from the inertial number and Δt from the stiffness scaling."""
+    n = config.n_particles
+    r_min = 0.5 * config.d50 * (1.0 - config.spread if config.distribution == "uniform" else 0.5)
+    m_min = config.density * 4.0 / 3.0 * math.pi * r_min ** 3
+    dt = config.dt_factor * math.sqrt(m_min / (config.kappa * config.confining * config.d50))
+    shear = config.axial_strain / (config.strain_rate() * dt)
+    return dem_resources(n, DEM_CONSOLIDATION_STEPS * (n / 120.0) ** (1.0 / 3.0) + shear)
 
 
 # --------------------------------------------------------------------------- the check
@@ -232,8 +251,14 @@ def available_memory_mb(meminfo: str = "/proc/meminfo") -> float | None:
     return None
 
 
-def check_memory(resources: Resources, where: str, available_mb: float | None = None) -> None:
-    """Raise :class:`InputError` when ``resources`` needs more memory than is available.
+#: A run estimated to take longer than this (s) is refused as well: 30 days.
+MAX_SECONDS = 30 * 86400.0
+
+
+def check_resources(resources: Resources, where: str, available_mb: float | None = None,
+                    max_seconds: float = MAX_SECONDS) -> None:
+    """Raise :class:`InputError` when ``resources`` needs more memory than is available
+    (``available_mb``, default MemAvailable) or more time than ``max_seconds``.
 
     ``where`` starts the message (the configuration file and key, or the option).
     """
@@ -241,7 +266,10 @@ def check_memory(resources: Resources, where: str, available_mb: float | None = 
     if available is not None and resources.memory_mb > available:
         raise InputError(f"{where}: {resources.describe()}, but only {_megabytes(available)} are "
                          "available; make the problem smaller or pass --no-size-check")
+    if resources.time_s > max_seconds:
+        raise InputError(f"{where}: {resources.describe()}, more than {_duration(max_seconds)}; "
+                         "make the problem smaller or pass --no-size-check")
 
 
-__all__ = ["MeshSize", "Resources", "available_memory_mb", "check_memory", "continuum_resources",
-           "continuum_size", "dem_resources", "solver_family"]
+__all__ = ["MeshSize", "Resources", "available_memory_mb", "check_resources", "continuum_resources",
+           "continuum_size", "dem_resources", "dem_triaxial_resources", "solver_family"]

@@ -346,9 +346,9 @@ def load_histories(path: str | os.PathLike) -> dict[str, PivHistory]:
     """Read a file written by :func:`save_histories`; errors name the file and the field."""
     path = Path(path)
     with open_npz(path, f"PIV file {path}", PivError) as npz:
-        if "format" not in npz.files or str(npz["format"]) != FORMAT:
+        if "format" not in npz.files or npz.scalar("format", str) != FORMAT:
             raise PivError(f"PIV file {path}: not a granular-ms PIV file (format {FORMAT!r})")
-        version = int(npz["format_version"])
+        version = npz.scalar("format_version", int)
         if not 1 <= version <= FORMAT_VERSION:
             raise PivError(f"PIV file {path}: format_version {version} is not supported")
         out = {}
@@ -360,8 +360,19 @@ def load_histories(path: str | os.PathLike) -> dict[str, PivHistory]:
                 key = f"r{i}_{f.name}"
                 if key not in npz.files:
                     raise PivError(f"PIV file {path}: region {region!r} lacks field {f.name!r}")
-                fields[f.name] = json.loads(str(npz[key])) if f.name == "meta" else npz[key]
-            out[region] = PivHistory(region=region, **fields)
+                if f.name == "meta":
+                    try:
+                        fields[f.name] = json.loads(npz.scalar(key, str))
+                    except json.JSONDecodeError as exc:
+                        raise PivError(f"PIV file {path}: field {key!r} is not valid JSON ({exc})") from None
+                else:
+                    fields[f.name] = npz[key]
+            try:
+                out[region] = PivHistory(region=region, **fields)
+            except PivError as exc:
+                raise PivError(f"PIV file {path}: region {region!r}: {exc}") from None
+            except (TypeError, ValueError) as exc:
+                raise PivError(f"PIV file {path}: region {region!r} is malformed: {exc}") from None
     return out
 
 

@@ -73,10 +73,11 @@ def test_cli_restart_of_finished_run_is_harmless(cli_run):
     assert (cli_run / "snapshot_0002.npz").read_bytes() == before
 
 
-def test_bad_input_is_reported(tmp_path, caplog):
-    assert main(["dem", "triaxial", "--particles", "1", "--out", str(tmp_path / "x"),
-                 "--no-progress"]) == 2
-    assert "n_particles" in caplog.text
+def test_bad_input_is_reported(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:  # argparse's usage error
+        main(["dem", "triaxial", "--particles", "1", "--out", str(tmp_path / "x"), "--no-progress"])
+    assert exc.value.code == 2
+    assert "argument --particles: 1: must be >= 64" in capsys.readouterr().err
     assert main(["dem", "triaxial", "--restart", "--out", str(tmp_path / "none"),
-                 "--no-progress"]) == 1
-    assert "no such file" in caplog.text
+                 "--no-progress"]) == 2
+    assert "no such file" in capsys.readouterr().err

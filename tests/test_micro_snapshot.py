@@ -191,7 +191,7 @@ def test_file_errors_name_the_file_and_the_field(tmp_path):
         load_snapshot(bad)
     text = tmp_path / "f.npz"
     text.write_text("hello")
-    with pytest.raises(SnapshotError, match=rf"snapshot {text}: not a readable .npz file"):
+    with pytest.raises(SnapshotError, match=rf"snapshot {text}: is not a valid .npz file \(not a zip archive\)"):
         load_snapshot(text)
     bad = _rewrite(good, tmp_path / "g.npz", ids=np.array([1.5] * 27))
     with pytest.raises(SnapshotError, match=rf"snapshot .*g.npz: ids must hold integers"):

@@ -11,21 +11,16 @@ log = logging.getLogger(__name__)
 
 #: Keys of run.json printed at the end of a run.
 SUMMARY_KEYS = ("n_particles", "steps", "dt", "wall_time_s", "particle_steps_per_s", "peak_q",
-                "peak_mu", "max_inertial_number", "final_unbalanced_force")
+                "peak_mu", "max_inertial_number", "final_unbalanced_force", "quasi_static")
 
 
 def run_triaxial(args) -> int:
-    from granular_ms.dem.checkpoint import CheckpointError
     from granular_ms.dem.triaxial import CHECKPOINT, RUN_JSON, TriaxialConfig, TriaxialRun
 
     out = Path(args.out)
     progress = not args.no_progress and sys.stderr.isatty() or args.progress
     if args.restart:
-        try:
-            run = TriaxialRun.resume(out, progress=progress)
-        except CheckpointError as exc:
-            log.error("%s", exc)
-            return 1
+        run = TriaxialRun.resume(out, progress=progress, checkpoint_seconds=args.checkpoint_every)
     else:
         if (out / CHECKPOINT).exists() and not args.overwrite:
             log.error("%s already holds a run (%s); use --restart to continue it or --overwrite "
@@ -43,10 +38,15 @@ def run_triaxial(args) -> int:
         except ValueError as exc:
             log.error("%s", exc)
             return 2
+        if not args.no_size_check:
+            from granular_ms import estimate
+
+            estimate.check_resources(estimate.dem_triaxial_resources(cfg),
+                                  f"--particles {cfg.n_particles}")
         out.mkdir(parents=True, exist_ok=True)
         for old in out.glob("snapshot_*.npz"):
             old.unlink()
-        run = TriaxialRun(cfg, out, progress=progress)
+        run = TriaxialRun(cfg, out, progress=progress, checkpoint_seconds=args.checkpoint_every)
     summary = run.run(stop_after_steps=args.stop_after_steps)
     print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
     log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
@@ -54,6 +54,9 @@ def run_triaxial(args) -> int:
 
 
 def register(sub) -> None:
+    from granular_ms.commands.types import of, positive_float, positive_int
+    from granular_ms.config_keys import DEM_TRIAXIAL as DEM
+
     p = sub.add_parser("dem", help="built-in DEM engine (numba)")
     dsub = p.add_subparsers(dest="dem_command", metavar="DEM_COMMAND")
     t = dsub.add_parser(
@@ -64,36 +67,41 @@ def register(sub) -> None:
         "strain rate (z) with the lateral walls servo-controlled. Writes snapshot_NNNN.npz, "
         "history.csv, checkpoint.npz and run.json to --out.",
     )
-    t.add_argument("--particles", type=int, default=1800, help="number of spheres (default 1800)")
-    t.add_argument("--confining", type=float, default=170e3, metavar="PA",
+    t.add_argument("--particles", type=of(DEM, "n_particles"), default=1800, help="number of spheres (default 1800)")
+    t.add_argument("--confining", type=of(DEM, "confining"), default=170e3, metavar="PA",
                    help="confining stress magnitude, Pa (default 170e3)")
-    t.add_argument("--axial-strain", type=float, default=0.2, metavar="E",
+    t.add_argument("--axial-strain", type=of(DEM, "axial_strain"), default=0.2, metavar="E",
                    help="target axial strain (compression, default 0.2)")
-    t.add_argument("--seed", type=int, default=0, help="random seed of the packing (default 0)")
+    t.add_argument("--seed", type=of(DEM, "seed"), default=0, help="random seed of the packing (default 0)")
     t.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    t.add_argument("--snapshot-spacing", type=float, default=0.01, metavar="DE",
+    t.add_argument("--snapshot-spacing", type=of(DEM, "snapshot_spacing"), default=0.01, metavar="DE",
                    help="axial strain between snapshots (default 0.01)")
-    t.add_argument("--inertial-number", type=float, default=1e-3, metavar="I",
+    t.add_argument("--inertial-number", type=of(DEM, "inertial_number"), default=1e-3, metavar="I",
                    help="inertial number that sets the shearing strain rate (default 1e-3)")
-    t.add_argument("--d50", type=float, default=1e-3, help="median diameter, m (default 1e-3)")
+    t.add_argument("--d50", type=of(DEM, "d50"), default=1e-3, help="median diameter, m (default 1e-3)")
     t.add_argument("--distribution", default="uniform", choices=("uniform", "lognormal", "mono"),
                    help="diameter distribution (default uniform)")
-    t.add_argument("--spread", type=float, default=1.0 / 3.0,
+    t.add_argument("--spread", type=of(DEM, "spread"), default=1.0 / 3.0,
                    help="uniform: half-width / d50; lognormal: sigma of ln d (default 1/3)")
-    t.add_argument("--aspect", type=float, default=1.0, help="initial height / width (default 1)")
-    t.add_argument("--kappa", type=float, default=1000.0,
+    t.add_argument("--aspect", type=of(DEM, "aspect"), default=1.0, help="initial height / width (default 1)")
+    t.add_argument("--kappa", type=of(DEM, "kappa"), default=1000.0,
                    help="stiffness scaling k = k_hat kappa sigma_c d50 (default 1000)")
-    t.add_argument("--consolidation-friction", type=float, default=0.0,
+    t.add_argument("--consolidation-friction", type=of(DEM, "consolidation_friction"), default=0.0,
                    help="particle friction during consolidation (default 0: dense packing)")
-    t.add_argument("--local-damping", type=float, default=0.1,
+    t.add_argument("--local-damping", type=of(DEM, "local_damping_shear"), default=0.1,
                    help="local (Cundall) damping while shearing (default 0.1)")
-    t.add_argument("--dt-factor", type=float, default=0.1,
+    t.add_argument("--dt-factor", type=of(DEM, "dt_factor"), default=0.1,
                    help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
-    t.add_argument("--block-steps", type=int, default=1000,
+    t.add_argument("--block-steps", type=of(DEM, "block_steps"), default=1000,
                    help="steps per compiled block between Python checks (default 1000)")
-    t.add_argument("--stop-after-steps", type=int, default=None, metavar="N",
+    t.add_argument("--stop-after-steps", type=positive_int, default=None, metavar="N",
                    help="stop (with a checkpoint) at the first block end after step N; "
                    "continue later with --restart")
+    t.add_argument("--checkpoint-every", type=positive_float, default=300.0, metavar="S",
+                   help="also write checkpoint.npz after S seconds of wall time at the next block "
+                   "end (besides every snapshot and every 50 blocks of consolidation; default 300)")
+    t.add_argument("--no-size-check", action="store_true",
+                   help="run even when the estimated memory exceeds the available memory")
     t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz (settings come from the checkpoint)")
     t.add_argument("--overwrite", action="store_true", help="start again even if DIR holds a run")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")

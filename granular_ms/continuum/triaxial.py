@@ -32,7 +32,7 @@ from granular_ms.continuum import compat, drucker_prager, linear_solver
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
 from granular_ms.errors import ComputationError, InputError
-from granular_ms.providers.base import PIVField, PointQuery
+from granular_ms.providers.base import PIVField, PointQuery, ProviderError, answer_problem
 from granular_ms.validation import check_fields
 
 logger = logging.getLogger(__name__)
@@ -348,6 +348,12 @@ class TriaxialSolver:
         if mu.shape != (self.points.n,) or beta.shape != (self.points.n,):
             raise ValueError(f"PIV field {type(self.field).__name__} returned shapes {mu.shape}, {beta.shape}; "
                              f"expected ({self.points.n},) each")
+        # checked on every rank, agreed on, so that a bad answer on one rank stops them all
+        problem = answer_problem(self.field, mu, beta, stage, self.material.shear_modulus,
+                                 self.material.bulk_modulus)
+        problem = next((p for p in self.comm.allgather(problem) if p), None)
+        if problem:
+            raise ProviderError(problem)
         self.mu, self.beta = mu, beta
 
     # ------------------------------------------------------------------ the program

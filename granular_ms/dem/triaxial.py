@@ -56,19 +56,30 @@ import numpy as np
 
 from granular_ms import interrupts, tensors
 from granular_ms.atomic import atomic_write
-from granular_ms.dem.checkpoint import load_checkpoint, save_checkpoint
+from granular_ms.dem.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from granular_ms.dem.engine import Engine, stable_time_step
 from granular_ms.dem.packing import RadiusDistribution, loose_packing
 from granular_ms.dem.params import parameter_set
 from granular_ms.dem.snapshots import engine_snapshot
 from granular_ms.dem.walls import box_lengths, wall_areas, wall_pushes
-from granular_ms.errors import ComputationError
+from granular_ms.errors import ComputationError, InputError
 
 log = logging.getLogger(__name__)
 
 LATERAL_WALLS = (0, 1, 2, 3)
 AXIAL_WALLS = (4, 5)
 CHECKPOINT = "checkpoint.npz"
+#: Wall time (s) after which a checkpoint is written at the next block end, whatever the steps.
+CHECKPOINT_SECONDS = 300.0
+#: Below this mean coordination (contacts per sphere, wall contacts included) a consolidated
+#: packing is not mechanically stable: isostatic packings of frictional spheres have 4 (d + 1)
+#: contacts per load-bearing sphere, frictionless ones 6 (2d), and even with 10–15 % rattlers
+#: counted as zero a stable packing keeps above 3.4 (Agnolin & Roux 2007).
+MIN_COORDINATION = 3.0
+#: Shearing is flagged as not quasi-static above these (inertial number: the quasi-static
+#: regime of dense granular flow is I < 1e-2, GDR MiDi 2004; unbalanced-force ratio: 5 %).
+QUASI_STATIC_INERTIAL = 1e-2
+QUASI_STATIC_UNBALANCED = 0.05
 HISTORY = "history.csv"
 RUN_JSON = "run.json"
 
@@ -107,17 +118,13 @@ class TriaxialConfig:
     max_consolidation_steps: int = 2_000_000
 
     def __post_init__(self):
-        checks = {
-            "n_particles": self.n_particles >= 2, "confining": self.confining > 0,
-            "axial_strain": 0 <= self.axial_strain < 0.9, "inertial_number": self.inertial_number > 0,
-            "consolidation_inertial_number": self.consolidation_inertial_number > 0,
-            "snapshot_spacing": self.snapshot_spacing > 0, "block_steps": self.block_steps >= 1,
-            "dt_factor": 0 < self.dt_factor <= 0.5, "density": self.density > 0,
-            "servo_gain": 0 < self.servo_gain <= 1, "consolidation_friction": self.consolidation_friction >= 0,
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"TriaxialConfig: invalid {bad[0]} = {getattr(self, bad[0])!r}")
+        from granular_ms.config_keys import DEM_TRIAXIAL
+        from granular_ms.validation import check_fields
+
+        check_fields(self, DEM_TRIAXIAL, "dem triaxial")
+        if self.axial_strain > 0 and self.snapshot_spacing > self.axial_strain:
+            raise InputError(f"[dem triaxial] snapshot_spacing = {self.snapshot_spacing!r}: must be <= "
+                             f"axial_strain = {self.axial_strain!r} (no stage would be recorded)")
         RadiusDistribution(self.distribution, self.d50, self.spread)  # validates
 
     def to_dict(self) -> dict:
@@ -128,7 +135,7 @@ class TriaxialConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
-            raise ValueError(f"TriaxialConfig: unknown field(s) {sorted(unknown)}")
+            raise InputError(f"[dem triaxial] {sorted(unknown)[0]}: unknown key; allowed: {', '.join(sorted(names))}")
         return cls(**d)
 
     def contact(self, local_damping: float = 0.0):
@@ -153,6 +160,63 @@ HISTORY_COLUMNS = (
 )
 
 
+PHASES = ("compaction", "friction", "shear", "done")
+
+
+def _protocol_state(info: dict, arrays: dict, engine: Engine, where: str) -> dict:
+    """The protocol state of a checkpoint's ``info``, each key checked (type, range, shape)."""
+    import numbers
+
+    def need(key, ok, what):
+        if key not in info:
+            raise CheckpointError(f"{where}: missing key {key!r}")
+        if not ok(info[key]):
+            raise CheckpointError(f"{where}: key {key!r} must be {what}, found {info[key]!r:.80}")
+        return info[key]
+
+    def count(v):
+        return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= engine.step_count
+
+    def seconds(v):
+        return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+
+    def box(v):
+        return v is None or (isinstance(v, list) and np.shape(v) in ((3,), (6,))
+                             and all(isinstance(x, numbers.Real) and math.isfinite(x) for x in v))
+
+    state = {
+        "config": need("config", lambda v: isinstance(v, dict), "a table"),
+        "phase": need("phase", lambda v: v in PHASES, f"one of {', '.join(PHASES)}"),
+        "history": need("history", lambda v: isinstance(v, list) and all(isinstance(r, dict) for r in v),
+                        "a list of rows"),
+        "stage": need("stage", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+                      "an integer >= 0"),
+        "shear_start_step": need("shear_start_step", count, "a step number <= the engine's step count"),
+        "wall_time": need("wall_time", seconds, "a number of seconds >= 0"),
+        "kernel_time": need("kernel_time", seconds, "a number of seconds >= 0"),
+        "consolidation_steps": need("consolidation_steps", count, "a step number <= the engine's step count"),
+        "snapshots": need("snapshots", lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+                          "a list of file names"),
+        "_last_step": need("last_step", lambda v: v is None or count(v), "a step number or null"),
+    }
+    L0 = need("L0", box, "null or 3 finite lengths")
+    last_box = need("last_box", box, "null or 6 finite wall positions")
+    state["L0"] = None if L0 is None else np.array(L0, float)
+    state["_last_box"] = None if last_box is None else np.array(last_box, float)
+    if state["phase"] in ("shear", "done"):
+        if state["L0"] is None or "pos_ref" not in arrays:
+            raise CheckpointError(f"{where}: phase {state['phase']!r} needs key 'L0' and array 'extra/pos_ref'")
+        if arrays["pos_ref"].shape != (engine.n, 3):
+            raise CheckpointError(f"{where}: array 'extra/pos_ref' has shape {arrays['pos_ref'].shape}, "
+                                  f"expected ({engine.n}, 3)")
+    for i, row in enumerate(state["history"]):
+        for key, value in row.items():
+            if isinstance(value, float) and math.isinf(value):
+                raise CheckpointError(f"{where}: key 'history' row {i}: {key} is infinite")
+    state["pos_ref"] = arrays.get("pos_ref")
+    return state
+
+
 class TriaxialRun:
     """A configured triaxial test; :meth:`run` executes it (or what is left of it) and returns
     the summary that is also written to ``out/run.json``.
@@ -160,8 +224,11 @@ class TriaxialRun:
     Use :meth:`resume` to continue from ``out/checkpoint.npz``.
     """
 
-    def __init__(self, config: TriaxialConfig, out: str | Path | None = None, progress: bool = False):
+    def __init__(self, config: TriaxialConfig, out: str | Path | None = None, progress: bool = False,
+                 checkpoint_seconds: float = CHECKPOINT_SECONDS):
         self.config = config
+        self.checkpoint_seconds = checkpoint_seconds
+        self._checkpoint_time = time.monotonic()
         self.out = Path(out) if out is not None else None
         self.progress = progress
         self.engine: Engine | None = None
@@ -181,19 +248,27 @@ class TriaxialRun:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def resume(cls, out: str | Path, progress: bool = False) -> "TriaxialRun":
-        """Continue the run whose checkpoint is ``out/checkpoint.npz``."""
+    def resume(cls, out: str | Path, progress: bool = False,
+               checkpoint_seconds: float = CHECKPOINT_SECONDS) -> "TriaxialRun":
+        """Continue the run whose checkpoint is ``out/checkpoint.npz`` (checked first: a
+        damaged, edited or NaN state raises :class:`CheckpointError` naming the key)."""
         out = Path(out)
-        engine, info, arrays = load_checkpoint(out / CHECKPOINT)
-        run = cls(TriaxialConfig.from_dict(info["config"]), out, progress)
+        path = out / CHECKPOINT
+        engine, info, arrays = load_checkpoint(path)
+        state = _protocol_state(info, arrays, engine, f"checkpoint {path}")
+        try:
+            config = TriaxialConfig.from_dict(state.pop("config"))
+        except InputError as exc:
+            raise CheckpointError(f"checkpoint {path}: key 'config': {exc}") from None
+        except TypeError as exc:
+            raise CheckpointError(f"checkpoint {path}: key 'config' is malformed ({exc})") from None
+        if config.n_particles != engine.n:
+            raise CheckpointError(f"checkpoint {path}: key 'config': n_particles = {config.n_particles} "
+                                  f"but the engine holds {engine.n} particles")
+        run = cls(config, out, progress, checkpoint_seconds=checkpoint_seconds)
         run.engine = engine
-        for k in ("phase", "history", "stage", "shear_start_step", "wall_time", "kernel_time",
-                  "consolidation_steps", "snapshots"):
-            setattr(run, k, info[k])
-        run.L0 = None if info["L0"] is None else np.array(info["L0"])
-        run.pos_ref = arrays.get("pos_ref")
-        run._last_box = np.array(info["last_box"]) if info["last_box"] is not None else None
-        run._last_step = info["last_step"]
+        for k, v in state.items():
+            setattr(run, k, v)
         log.info("resuming %s at step %d (phase %s)", out, engine.step_count, run.phase)
         return run
 
@@ -319,7 +394,7 @@ class TriaxialRun:
                     f"isotropic consolidation did not converge in {eng.step_count} steps "
                     f"(wall stress error {self._wall_errors().max():.3g}, unbalanced force "
                     f"{row['unbalanced']:.3g}); raise max_consolidation_steps or loosen the tolerances")
-            if self.out is not None and blocks % cfg.checkpoint_blocks == 0:
+            if self.out is not None and (blocks % cfg.checkpoint_blocks == 0 or self._checkpoint_due()):
                 self._checkpoint()
             if stop_after_steps is not None and eng.step_count >= stop_after_steps:
                 break
@@ -333,6 +408,12 @@ class TriaxialRun:
             bar.close()
         self.wall_time = wall_before + time.perf_counter() - t_start
         self.summary = self._summary()
+        if self.summary["quasi_static"] is False:
+            log.warning("the shearing was not quasi-static: inertial number up to %.3g (limit %g), "
+                        "unbalanced-force ratio up to %.3g (limit %g); lower --inertial-number or "
+                        "raise the damping (run.json: quasi_static false)",
+                        self.summary["max_inertial_number"] or 0.0, QUASI_STATIC_INERTIAL,
+                        self.summary["max_unbalanced_force"] or 0.0, QUASI_STATIC_UNBALANCED)
         if self.out is not None:
             self._checkpoint()
             self._write_history()
@@ -352,6 +433,13 @@ class TriaxialRun:
 
     def _start_shear(self, row: dict) -> None:
         cfg, eng = self.config, self.engine
+        coordination = eng.coordination_number(with_walls=True)
+        if coordination < MIN_COORDINATION:
+            raise ComputationError(
+                f"the consolidated packing of {eng.n} spheres has a mean coordination of "
+                f"{coordination:.2f} contacts per sphere (walls included), below the "
+                f"{MIN_COORDINATION:g} of a mechanically stable packing: it is no sample to "
+                "shear; use more particles (1800 in the paper) or a denser consolidation")
         self.consolidation_steps = eng.step_count
         self.L0 = box_lengths(eng.box)
         self.pos_ref = eng.pos.copy()
@@ -386,6 +474,8 @@ class TriaxialRun:
             tick(n, row)
             if eng.step_count - self.shear_start_step == stage_end:
                 self._snapshot()
+            elif self.out is not None and self._checkpoint_due():
+                self._checkpoint()
             if stop_after_steps is not None and eng.step_count >= stop_after_steps:
                 return
         self.phase = "done"
@@ -422,9 +512,13 @@ class TriaxialRun:
             "last_step": self._last_step,
         }
 
+    def _checkpoint_due(self) -> bool:
+        return time.monotonic() - self._checkpoint_time >= self.checkpoint_seconds
+
     def _checkpoint(self) -> None:
         arrays = {} if self.pos_ref is None else {"pos_ref": self.pos_ref}
         save_checkpoint(self.out / CHECKPOINT, self.engine, self._info(), arrays)
+        self._checkpoint_time = time.monotonic()
 
     def _write_history(self) -> None:
         def write(fh):
@@ -463,6 +557,11 @@ class TriaxialRun:
             "final_eps_v": shear[-1]["eps_v"] if shear else None,
             "max_inertial_number": max(inert) if inert else None,
             "max_unbalanced_force": max(ufr) if ufr else None,
+            "quasi_static": None if not (inert or ufr) else bool(
+                (max(inert) if inert else 0.0) <= QUASI_STATIC_INERTIAL
+                and (max(ufr) if ufr else 0.0) <= QUASI_STATIC_UNBALANCED),
+            "quasi_static_limits": {"inertial_number": QUASI_STATIC_INERTIAL,
+                                    "unbalanced_force": QUASI_STATIC_UNBALANCED},
             "final_unbalanced_force": self.history[-1]["unbalanced"] if self.history else None,
             "consolidated": None if ref is None else {
                 k: ref[k] for k in ("p", "q", "sxx", "syy", "szz", "unbalanced", "solid_fraction",

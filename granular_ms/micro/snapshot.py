@@ -339,10 +339,10 @@ def load_snapshot(path: str | os.PathLike, *, validate: bool = True) -> Snapshot
         keys = set(npz.files)
         if "format" not in keys:
             raise SnapshotError(f"{where}: not a granular-ms snapshot (no 'format' field)")
-        fmt = str(npz["format"])
+        fmt = npz.scalar("format", str)
         if fmt != FORMAT:
             raise SnapshotError(f"{where}: format is {fmt!r}, expected {FORMAT!r}")
-        version = int(npz["format_version"]) if "format_version" in keys else None
+        version = npz.scalar("format_version", int) if "format_version" in keys else None
         if version is None:
             raise SnapshotError(f"{where}: missing field 'format_version'")
         if version > FORMAT_VERSION or version < 1:
@@ -354,14 +354,14 @@ def load_snapshot(path: str | os.PathLike, *, validate: bool = True) -> Snapshot
             raise SnapshotError(f"{where}: missing field {missing[0]!r}"
                                 + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
         try:
-            meta = json.loads(str(npz["meta"]))
+            meta = json.loads(npz.scalar("meta", str))
         except json.JSONDecodeError as exc:
             raise SnapshotError(f"{where}: field 'meta' is not valid JSON ({exc})") from None
-        time = float(npz["time"])
-        timestep = int(npz["timestep"])
+        time = npz.scalar("time", float)
+        timestep = npz.scalar("timestep", int)
         fields = {name: npz[name] for name in _ARRAY_FIELDS}
         snap = Snapshot(
-            stage=int(npz["stage"]), time=None if np.isnan(time) else time,
+            stage=npz.scalar("stage", int), time=None if np.isnan(time) else time,
             timestep=None if timestep < 0 else timestep,
             wall_forces=npz["wall_forces"] if "wall_forces" in keys else None,
             meta=meta, source=str(path), **fields,

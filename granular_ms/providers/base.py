@@ -13,6 +13,8 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from granular_ms.errors import InputError
+
 #: What drives the look-up: the accumulated deviatoric strain γ at each point, or the sample's.
 Drive = Literal["local", "global"]
 
@@ -56,3 +58,47 @@ def driving_gamma(field: PIVField, query: PointQuery) -> np.ndarray:
     if field.drive == "local":
         return np.asarray(query.gamma, dtype=float)
     raise ValueError(f"PIV field {type(field).__name__}: drive must be 'local' or 'global', found {field.drive!r}")
+
+
+class ProviderError(InputError):
+    """A provider answered values the continuum cannot use (NaN, μ outside [0, 3), an
+    ill-posed return map); the message names the provider."""
+
+
+def provider_label(field: PIVField) -> str:
+    """``"provider 'dem' (dem runs/dem)"``: the registered name and the source, if known."""
+    name = getattr(field, "_provider_name", None)
+    source = getattr(field, "source", None)
+    label = f"provider {name!r}" if name else f"PIV field {type(field).__name__}"
+    return label + (f" ({source})" if isinstance(source, str) and source else "")
+
+
+def answer_problem(field: PIVField, mu: np.ndarray, beta: np.ndarray, stage: int,
+                   shear: float | None = None, bulk: float | None = None) -> str | None:
+    """What is wrong with a field's answer ``(mu, beta)`` for load step ``stage``, or None.
+
+    μ and β must be finite, 0 ≤ μ < 3 (the Drucker–Prager cone yields in triaxial compression
+    at q_f = 3μσ_c/(3 − μ)), and, with the moduli ``shear`` G and ``bulk`` K (Pa) given,
+    3G + Kμβ > 0 (the denominator of the cone return map).
+    """
+    label = provider_label(field)
+    n = len(mu)
+    for name, values in (("mu", mu), ("beta", beta)):
+        bad = ~np.isfinite(values)
+        if bad.any():
+            kind = "NaN" if np.isnan(values[bad]).any() else "infinite"
+            return (f"{label} answered {kind} {name} at {int(bad.sum())} of {n} points at load "
+                    f"step {stage} (undefined PIVs, e.g. a single recorded stage has no increment)")
+    out = (mu < 0) | (mu >= 3)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        return (f"{label} answered mu = {mu[i]:.6g} at load step {stage} ({int(out.sum())} of {n} "
+                "points): mu must lie in [0, 3) for the Drucker-Prager cone to yield in triaxial "
+                "compression (q_f = 3 mu sigma_c / (3 - mu))")
+    if shear is not None and bulk is not None:
+        ill = 3.0 * shear + bulk * mu * beta <= 0
+        if ill.any():
+            i = int(np.flatnonzero(ill)[0])
+            return (f"{label} answered mu = {mu[i]:.6g}, beta = {beta[i]:.6g} at load step {stage}: "
+                    f"the return map needs 3G + K mu beta > 0 (G = {shear:g} Pa, K = {bulk:g} Pa)")
+    return None

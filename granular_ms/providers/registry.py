@@ -93,9 +93,19 @@ def create(name: str, **options: Any) -> PIVField:
     if name not in _FACTORIES:
         raise KeyError(f"unknown provider {name!r}; known providers: {', '.join(available())}")
     try:
-        return _FACTORIES[name](**options)
+        field = _FACTORIES[name](**options)
     except TypeError as exc:
         raise ValueError(f"provider {name!r}: bad options {sorted(options)}: {exc}") from None
+    _name(field, name)
+    return field
+
+
+def _name(field: PIVField, name: str) -> None:
+    """Remember the registered name on the field, for messages about its answers."""
+    try:
+        object.__setattr__(field, "_provider_name", name)
+    except (AttributeError, TypeError):  # a field with __slots__ keeps its class name
+        pass
 
 
 def from_config(table: dict[str, Any]) -> PIVField:
