@@ -18,6 +18,10 @@ from __future__ import annotations
 import argparse
 import logging
 
+from granular_ms.commands import types as T
+from granular_ms.config_keys import DEM_TRIAXIAL as DEM
+from granular_ms.validation import Real
+
 log = logging.getLogger(__name__)
 
 
@@ -32,18 +36,18 @@ def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None
     p.add_argument("--cells", type=int, choices=(8, 1), action="append",
                    help="unit cells: 8 octants or 1 (the whole sample); repeat for both "
                    "(default: both)")
-    p.add_argument("--particles", type=int, default=d.particles, help=f"spheres (default {d.particles})")
-    p.add_argument("--confining", type=float, default=d.confining, help=f"Pa (default {d.confining:g})")
-    p.add_argument("--axial-strain", type=float, default=d.axial_strain,
+    p.add_argument("--particles", type=T.of(DEM, "n_particles"), default=d.particles, help=f"spheres (default {d.particles})")
+    p.add_argument("--confining", type=T.of(DEM, "confining"), default=d.confining, help=f"Pa (default {d.confining:g})")
+    p.add_argument("--axial-strain", type=T.checked(Real(gt=0.0, le=0.5), "axial strain"), default=d.axial_strain,
                    help=f"final axial strain (default {d.axial_strain})")
-    p.add_argument("--snapshot-spacing", type=float, default=d.snapshot_spacing,
+    p.add_argument("--snapshot-spacing", type=T.of(DEM, "snapshot_spacing"), default=d.snapshot_spacing,
                    help=f"axial strain between recorded DEM stages (default {d.snapshot_spacing})")
-    p.add_argument("--seed", type=int, default=d.seed, help=f"packing seed (default {d.seed})")
-    p.add_argument("--inertial-number", type=float, default=d.inertial_number,
+    p.add_argument("--seed", type=T.non_negative_int, default=d.seed, help=f"packing seed (default {d.seed})")
+    p.add_argument("--inertial-number", type=T.of(DEM, "inertial_number"), default=d.inertial_number,
                    help=f"DEM shearing rate as an inertial number (default {d.inertial_number:g})")
-    p.add_argument("--block-steps", type=int, default=d.block_steps,
+    p.add_argument("--block-steps", type=T.of(DEM, "block_steps"), default=d.block_steps,
                    help=f"DEM steps per compiled block (default {d.block_steps})")
-    p.add_argument("--elastic-fraction", type=float, default=d.elastic_fraction,
+    p.add_argument("--elastic-fraction", type=T.open_fraction, default=d.elastic_fraction,
                    help="linear part for K, G: the stages before q exceeds this fraction of the "
                    f"peak (default {d.elastic_fraction})")
     p.add_argument("--elastic-range", choices=("hold", "raw"), default=d.elastic_range,
@@ -51,11 +55,11 @@ def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None
                    f"(hold) or the DEM's from the first stage (raw) (default {d.elastic_range})")
     p.add_argument("--drive", choices=("local", "global"), default=d.drive,
                    help=f"PIV look-up by the point's or the sample's gamma (default {d.drive})")
-    p.add_argument("--smooth", type=int, default=d.smooth,
+    p.add_argument("--smooth", type=T.odd_positive_int, default=d.smooth,
                    help=f"beta smoothing window, odd number of stages (default {d.smooth}: none)")
-    p.add_argument("--steps-per-stage", type=int, default=d.steps_per_stage,
+    p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
                    help=f"continuum load steps per DEM stage (default {d.steps_per_stage})")
-    p.add_argument("--linear-solver", default=d.linear_solver, help=f"(default {d.linear_solver})")
+    p.add_argument("--linear-solver", default=d.linear_solver, choices=("mumps", "gamg", "hypre", "auto"), help=f"(default {d.linear_solver})")
     p.add_argument("--xdmf", action="store_true", help="also write cells_C/fields.xdmf")
 
 
@@ -114,19 +118,19 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--data", default=None, metavar="DIR",
                    help="DIC data set (stage_K.tsv|csv, load_curve.csv, dic.json); default: a "
                    "manufactured Hostun-like one written into OUT/data")
-    p.add_argument("--mesh-size", type=float, default=d.mesh_size,
+    p.add_argument("--mesh-size", type=T.positive_float, default=d.mesh_size,
                    help=f"element size of the gmsh cylinder, m (default {d.mesh_size})")
     p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
                    help=f"cylinder elements (default {d.cell})")
-    p.add_argument("--steps-per-stage", type=int, default=d.steps_per_stage,
+    p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
                    help=f"continuum load steps per DIC stage (default {d.steps_per_stage})")
-    p.add_argument("--threshold", type=float, default=d.threshold,
+    p.add_argument("--threshold", type=T.positive_float, default=d.threshold,
                    help=f"band: accumulated eps_s above this (default {d.threshold})")
-    p.add_argument("--poisson", type=float, default=d.poisson, help=f"assumed (default {d.poisson})")
-    p.add_argument("--spacing", type=int, default=d.spacing,
+    p.add_argument("--poisson", type=T.poisson, default=d.poisson, help=f"assumed (default {d.poisson})")
+    p.add_argument("--spacing", type=T.positive_int, default=d.spacing,
                    help=f"manufactured data: DIC node spacing, voxels (default {d.spacing})")
-    p.add_argument("--seed", type=int, default=d.seed, help=f"manufactured data: seed (default {d.seed})")
-    p.add_argument("--linear-solver", default=d.linear_solver, help=f"(default {d.linear_solver})")
+    p.add_argument("--seed", type=T.non_negative_int, default=d.seed, help=f"manufactured data: seed (default {d.seed})")
+    p.add_argument("--linear-solver", default=d.linear_solver, choices=("mumps", "gamg", "hypre", "auto"), help=f"(default {d.linear_solver})")
 
 
 def experiment_config(args):

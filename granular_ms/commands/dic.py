@@ -44,6 +44,8 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
 
 
 def register(sub) -> None:
+    from granular_ms.commands import types as T
+
     p = sub.add_parser("dic", help="3D-DIC experiments: manufactured data sets and their analysis",
                        description=__doc__.split("\n\n")[0])
     dsub = p.add_subparsers(dest="dic_command", metavar="ACTION")
@@ -57,34 +59,34 @@ def register(sub) -> None:
 
     d = Spec()
     s.add_argument("out", type=Path, metavar="OUT", help="output directory")
-    s.add_argument("--diameter", type=float, default=d.diameter, help=f"m (default {d.diameter})")
-    s.add_argument("--height", type=float, default=d.height, help=f"m (default {d.height})")
-    s.add_argument("--voxel-size", type=float, default=d.voxel_size, help=f"m (default {d.voxel_size})")
-    s.add_argument("--spacing", type=int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
-    s.add_argument("--confining", type=float, default=d.confining, help=f"Pa (default {d.confining:g})")
-    s.add_argument("--young", type=float, default=d.young, help=f"Pa (default {d.young:g})")
-    s.add_argument("--poisson", type=float, default=d.poisson, help=f"(default {d.poisson})")
-    s.add_argument("--mu-cv", type=float, default=d.mu_cv, help=f"(default {d.mu_cv})")
-    s.add_argument("--elastic-stages", type=int, default=d.elastic_stages)
-    s.add_argument("--hardening-stages", type=int, default=d.hardening_stages)
-    s.add_argument("--hardening-increment", type=float, default=d.hardening_increment,
+    s.add_argument("--diameter", type=T.positive_float, default=d.diameter, help=f"m (default {d.diameter})")
+    s.add_argument("--height", type=T.positive_float, default=d.height, help=f"m (default {d.height})")
+    s.add_argument("--voxel-size", type=T.positive_float, default=d.voxel_size, help=f"m (default {d.voxel_size})")
+    s.add_argument("--spacing", type=T.positive_int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
+    s.add_argument("--confining", type=T.positive_float, default=d.confining, help=f"Pa (default {d.confining:g})")
+    s.add_argument("--young", type=T.positive_float, default=d.young, help=f"Pa (default {d.young:g})")
+    s.add_argument("--poisson", type=T.poisson, default=d.poisson, help=f"(default {d.poisson})")
+    s.add_argument("--mu-cv", type=T.friction, default=d.mu_cv, help=f"(default {d.mu_cv})")
+    s.add_argument("--elastic-stages", type=T.positive_int, default=d.elastic_stages)
+    s.add_argument("--hardening-stages", type=T.non_negative_int, default=d.hardening_stages)
+    s.add_argument("--hardening-increment", type=T.negative_float, default=d.hardening_increment,
                    help=f"axial strain per homogeneous plastic stage, < 0 (default {d.hardening_increment})")
-    s.add_argument("--band-stages", type=int, default=d.band_stages,
+    s.add_argument("--band-stages", type=T.positive_int, default=d.band_stages,
                    help=f"localised stages, the last at critical state (default {d.band_stages})")
-    s.add_argument("--band-increment", type=float, default=d.band_increment,
+    s.add_argument("--band-increment", type=T.positive_float, default=d.band_increment,
                    help=f"band deviatoric strain per localised stage (default {d.band_increment})")
-    s.add_argument("--band-dip", type=float, default=d.band_dip, help=f"degrees (default {d.band_dip})")
-    s.add_argument("--band-azimuth", type=float, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
-    s.add_argument("--band-thickness", type=float, default=d.band_thickness, help=f"m (default {d.band_thickness})")
+    s.add_argument("--band-dip", type=T.degrees, default=d.band_dip, help=f"degrees (default {d.band_dip})")
+    s.add_argument("--band-azimuth", type=T.degrees, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
+    s.add_argument("--band-thickness", type=T.positive_float, default=d.band_thickness, help=f"m (default {d.band_thickness})")
     s.add_argument("--beta-curve", type=str, default=None, metavar="G:B,G:B,...",
                    help="prescribed beta(gamma) table (default "
                    + ",".join(f"{g:g}:{b:g}" for g, b in zip(d.beta_gamma, d.beta_values)) + ")")
-    s.add_argument("--noise", type=float, default=d.noise, help=f"voxels (default {d.noise})")
-    s.add_argument("--bad-nodes", type=int, default=d.bad_nodes, help=f"(default {d.bad_nodes})")
-    s.add_argument("--spurious", type=float, default=d.spurious,
+    s.add_argument("--noise", type=T.non_negative_float, default=d.noise, help=f"voxels (default {d.noise})")
+    s.add_argument("--bad-nodes", type=T.non_negative_int, default=d.bad_nodes, help=f"(default {d.bad_nodes})")
+    s.add_argument("--spurious", type=T.non_negative_float, default=d.spurious,
                    help=f"boundary garbage amplitude, voxels (default {d.spurious})")
     s.add_argument("--total", action="store_true", help="write total instead of incremental fields")
-    s.add_argument("--seed", type=int, default=d.seed)
+    s.add_argument("--seed", type=T.non_negative_int, default=d.seed)
     s.add_argument("--force", action="store_true", help="replace the stage files of an existing data set in OUT")
     s.set_defaults(func=run_synthesize)
 
@@ -99,29 +101,29 @@ def register(sub) -> None:
     a.add_argument("--displacements", choices=("incremental", "total"),
                    help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
     a.add_argument("--format", choices=("spam", "tomowarp2", "csv"), help="default: from each header")
-    a.add_argument("--voxel-size", type=float, help="m per voxel (spam, TomoWarp2)")
-    a.add_argument("--confining", type=float, help="confining pressure, Pa (magnitude)")
-    a.add_argument("--min-status", type=float, help="spam: good nodes have returnStatus >= this")
-    a.add_argument("--min-cc", type=float, help="minimum pixel-search / TomoWarp2 correlation")
+    a.add_argument("--voxel-size", type=T.positive_float, help="m per voxel (spam, TomoWarp2)")
+    a.add_argument("--confining", type=T.positive_float, help="confining pressure, Pa (magnitude)")
+    a.add_argument("--min-status", type=T.finite_float, help="spam: good nodes have returnStatus >= this")
+    a.add_argument("--min-cc", type=T.finite_float, help="minimum pixel-search / TomoWarp2 correlation")
     a.add_argument("--specimen", type=lambda t: _floats(t, 5, "--specimen"),
                    metavar="CX,CY,R,ZBOT,ZTOP", help="specimen geometry in the DIC frame, m "
                    "(default: estimated from the good nodes)")
-    a.add_argument("--margin", type=float, help="crop elements with a node within this distance "
+    a.add_argument("--margin", type=T.non_negative_float, help="crop elements with a node within this distance "
                    "of the platens or membrane, m (default: one node spacing)")
-    a.add_argument("--threshold", type=float, default=0.15,
+    a.add_argument("--threshold", type=T.positive_float, default=0.15,
                    help="band: accumulated eps_s above this (default 0.15, the paper's)")
-    a.add_argument("--central", type=float, metavar="F",
+    a.add_argument("--central", type=T.unit_fraction, metavar="F",
                    help="band: look only in the central region (fraction F of radius and height)")
     a.add_argument("--average", choices=("median", "volume"), default="median",
                    help="region beta from the element median (default) or the volume-average increment")
-    a.add_argument("--poisson", type=float, default=0.3, help="assumed Poisson's ratio (default 0.3)")
-    a.add_argument("--fit-fraction", type=float, default=0.3,
+    a.add_argument("--poisson", type=T.poisson, default=0.3, help="assumed Poisson's ratio (default 0.3)")
+    a.add_argument("--fit-fraction", type=T.open_fraction, default=0.3,
                    help="linear part of the load curve: q <= F q_max (default 0.3)")
-    a.add_argument("--onset-tolerance", type=float, default=0.02,
+    a.add_argument("--onset-tolerance", type=T.positive_float, default=0.02,
                    help="onset of plasticity: q below the line by this fraction (default 0.02)")
-    a.add_argument("--mu-cv", type=float, help="impose mu_cv instead of -q/p at the onset")
-    a.add_argument("--elastic-stages", type=int, help="impose the elastic stages 1..N")
-    a.add_argument("--critical-stage", type=int, help="first critical-state stage (default: the last; 0: none)")
+    a.add_argument("--mu-cv", type=T.friction, help="impose mu_cv instead of -q/p at the onset")
+    a.add_argument("--elastic-stages", type=T.positive_int, help="impose the elastic stages 1..N")
+    a.add_argument("--critical-stage", type=T.non_negative_int, help="first critical-state stage (default: the last; 0: none)")
     a.add_argument("--no-xdmf", action="store_true", help="do not write strain_fields.xdmf")
     a.add_argument("--no-plot", action="store_true", help="do not write dic.png")
     a.set_defaults(func=run_analyse)

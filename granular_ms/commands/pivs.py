@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
+from granular_ms.commands import types as T
 from granular_ms.micro.cells import CellError
 from granular_ms.micro.history import GLOBAL, INCREMENTS, piv_histories
 from granular_ms.micro.snapshot import Snapshot, SnapshotError, load_snapshots
@@ -84,7 +85,7 @@ def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
                    "from the contact normals, one box face per mesh")
     g.add_argument("--dump-units", choices=("si", "cgs"), default="si",
                    help="LIGGGHTS unit style of the run (default si)")
-    g.add_argument("--timestep-size", type=float, metavar="DT",
+    g.add_argument("--timestep-size", type=T.positive_float, metavar="DT",
                    help="LIGGGHTS time step, s (fills the snapshot times)")
 
 
@@ -117,20 +118,20 @@ def register(sub) -> None:
                    help="unit cells: octants (default), grid:NX,NY,NZ or labels:FILE "
                    "(lines 'id label')")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
-    p.add_argument("--reference", type=int, metavar="STAGE",
+    p.add_argument("--reference", type=T.non_negative_int, metavar="STAGE",
                    help="reference stage (cell membership, hull geometry, zero strain); "
                    "default: the first stage")
     p.add_argument("--increments", choices=INCREMENTS, default="reference",
                    help="hull configuration for strain increments (default: reference, small "
                    "strain)")
-    p.add_argument("--mu-cv", type=float, metavar="MU",
+    p.add_argument("--mu-cv", type=T.friction, metavar="MU",
                    help="use the stress-dilatancy relation μ = β + MU (2.16) instead of -q/p")
-    p.add_argument("--smooth", type=int, default=1, metavar="W",
+    p.add_argument("--smooth", type=T.odd_positive_int, default=1, metavar="W",
                    help="smooth β over W increments (odd; default 1 = none), see "
                    "PivHistory.smoothed")
     p.add_argument("--smooth-mu", action="store_true",
                    help="also smooth μ from stress (moving average over W stages)")
-    p.add_argument("--elastic-below", type=float, metavar="Q",
+    p.add_argument("--elastic-below", type=T.positive_float, metavar="Q",
                    help="calibrate K and G on the stages with q <= Q Pa; writes elastic.json")
     p.add_argument("--no-plot", action="store_true", help="do not write pivs.png")
     p.set_defaults(func=run)
@@ -149,6 +150,10 @@ def _run(args: argparse.Namespace) -> int:
         raise SnapshotError(f"SNAPSHOTS are read only with --from snapshots, not with --from "
                             f"{args.source}")
     snaps = SOURCES[args.source].load(args)
+    if len(snaps) < 2:  # β = Δε_v/Δε_s needs an increment: one stage would give β = NaN
+        where = ", ".join(str(s) for s in (args.snapshots or args.atoms or [])) or args.source
+        raise SnapshotError(f"{where}: {len(snaps)} stage(s); PIVs need at least 2 (a reference "
+                            "and one more), since beta is a ratio of strain increments")
     histories = piv_histories(snaps, args.cells, reference_stage=args.reference,
                               increments=args.increments, mu_cv=args.mu_cv)
     if args.mu_cv is None and not histories[GLOBAL].has_stress:

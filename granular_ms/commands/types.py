@@ -59,6 +59,10 @@ finite_float = checked(Real(), "finite number")
 fraction = checked(Real(ge=0.0, le=1.0), "fraction")
 #: A number in (0, 1).
 open_fraction = checked(Real(gt=0.0, lt=1.0), "fraction")
+#: A finite number < 0.
+negative_float = checked(Real(lt=0.0), "negative number")
+#: A number in (0, 1].
+unit_fraction = checked(Real(gt=0.0, le=1.0), "fraction")
 #: An integer ≥ 1.
 positive_int = checked(Integer(ge=1), "positive integer")
 #: An integer ≥ 0.
@@ -80,5 +84,6 @@ def odd_positive_int(text: str) -> int:
 
 
 __all__ = ["checked", "degrees", "finite_float", "fraction", "friction",
-           "non_negative_float", "non_negative_int", "odd_positive_int", "of", "open_fraction",
+           "negative_float", "non_negative_float", "non_negative_int", "odd_positive_int", "of",
+           "open_fraction", "unit_fraction",
            "poisson", "positive_float", "positive_int"]

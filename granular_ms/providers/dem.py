@@ -25,7 +25,6 @@ the DEM sample ↔ the elements whose centres lie in octant ``k`` of the FE box.
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
@@ -39,7 +38,9 @@ def _finished(run: Path) -> dict | None:
     info = run / "run.json"
     if not info.exists():
         return None
-    data = json.loads(info.read_text())
+    from granular_ms.jsonfile import read_json
+
+    data = read_json(info, ("completed", "config"))  # an edited run.json is named, not reused
     return data if data.get("completed") else None
 
 

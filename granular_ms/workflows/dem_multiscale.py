@@ -48,7 +48,6 @@ Files in ``OUT`` (rank 0 writes; SI units, tension positive):
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import time
 from dataclasses import dataclass
@@ -135,7 +134,9 @@ def ensure_dem_run(path: str | Path, dem_config) -> dict:
     wanted = dem_config.to_dict()
     info = path / RUN_JSON
     if info.exists():
-        done = json.loads(info.read_text())
+        from granular_ms.jsonfile import read_json
+
+        done = read_json(info)  # a damaged run.json is named rather than half-trusted
         if done.get("completed") and done.get("config") == wanted:
             log.info("DEM: reusing the finished run in %s (%d particles, %.1f s when it ran)",
                      path, done["n_particles"], done["wall_time_s"])
