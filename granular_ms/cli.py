@@ -66,7 +66,7 @@ def _parse(parser: argparse.ArgumentParser, argv, comm) -> argparse.Namespace:
 
 def _report(exc: BaseException, args) -> tuple[int, callable]:
     """Exit code and a function printing the message for ``exc``."""
-    name = args.command
+    name = " ".join(filter(None, [args.command, getattr(args, f"{args.command}_command", None)]))
     log = logging.getLogger("granular_ms")
 
     def line(text):

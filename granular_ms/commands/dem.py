@@ -7,6 +7,8 @@ import logging
 import sys
 from pathlib import Path
 
+from granular_ms.errors import InputError
+
 log = logging.getLogger(__name__)
 
 #: Keys of run.json printed at the end of a run.
@@ -14,42 +16,96 @@ SUMMARY_KEYS = ("n_particles", "steps", "dt", "wall_time_s", "particle_steps_per
                 "peak_mu", "max_inertial_number", "final_unbalanced_force")
 
 
-def run_triaxial(args) -> int:
-    from granular_ms.dem.checkpoint import CheckpointError
-    from granular_ms.dem.triaxial import CHECKPOINT, RUN_JSON, TriaxialConfig, TriaxialRun
+def _config(args):
+    """The run's settings from the options; every option is checked before any file is touched."""
+    from granular_ms.dem.triaxial import TriaxialConfig
 
+    try:
+        cfg = TriaxialConfig(
+            n_particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
+            seed=args.seed, distribution=args.distribution, d50=args.d50, spread=args.spread,
+            aspect=args.aspect, kappa=args.kappa, inertial_number=args.inertial_number,
+            consolidation_friction=args.consolidation_friction,
+            local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
+            block_steps=args.block_steps, dt_factor=args.dt_factor,
+        )
+        # the contact law and the size distribution check the values they are made from
+        cfg.contact()
+        cfg.radius_distribution()
+        return cfg
+    except InputError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise InputError(str(exc)) from None
+
+
+def _settings_of(directory: Path) -> dict | None:
+    """The settings of the run checkpointed in ``directory``, or None (none, or unreadable)."""
+    from granular_ms.dem.checkpoint import load_checkpoint
+    from granular_ms.dem.triaxial import CHECKPOINT
+
+    if not (directory / CHECKPOINT).is_file():
+        return None
+    try:
+        return load_checkpoint(directory / CHECKPOINT)[1].get("config")
+    except (InputError, ValueError, KeyError, OSError) as exc:
+        log.warning("%s: %s; it is not continued", directory / CHECKPOINT, exc)
+        return None
+
+
+def _start(args, cfg, out: Path) -> tuple[Path | None, str]:
+    """Where the run starts from: (directory to continue, or None for a new run, and why).
+
+    ``--restart`` continues the unfinished run kept next to ``out`` if there is one, else the
+    run in ``out``. Without it, a run with the same settings in either place is continued
+    (a finished one is only rewritten), and ``out`` holding a run with other settings needs
+    ``--overwrite``; ``--overwrite`` always starts anew.
+    """
+    from granular_ms.dem.checkpoint import CheckpointError
+    from granular_ms.dem.triaxial import CHECKPOINT
+    from granular_ms.staging import partial_path
+
+    partial = partial_path(out)
+    if args.restart:
+        for place in (partial, out):
+            if (place / CHECKPOINT).is_file():
+                return place, f"continuing the run in {place}"
+        raise CheckpointError(f"--restart: no such file {out / CHECKPOINT} (and no unfinished "
+                              f"run in {partial})")
+    if args.overwrite:
+        return None, "a new run (--overwrite)"
+    wanted = cfg.to_dict()
+    for place in (partial, out):
+        if _settings_of(place) == wanted:
+            return place, f"continuing the run with the same settings in {place}"
+    if _settings_of(out) is not None or (out / CHECKPOINT).exists():
+        raise InputError(f"--out {out}: holds a DEM run with other settings ({CHECKPOINT}); "
+                         "--restart continues it, --overwrite replaces it")
+    return None, "a new run"
+
+
+def run_triaxial(args) -> int:
+    from granular_ms.dem.triaxial import RUN_JSON, TriaxialRun
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import on_root, world
+
+    comm = world()
     out = Path(args.out)
     progress = not args.no_progress and sys.stderr.isatty() or args.progress
-    if args.restart:
-        try:
-            run = TriaxialRun.resume(out, progress=progress)
-        except CheckpointError as exc:
-            log.error("%s", exc)
-            return 1
-    else:
-        if (out / CHECKPOINT).exists() and not args.overwrite:
-            log.error("%s already holds a run (%s); use --restart to continue it or --overwrite "
-                      "to start again", out, CHECKPOINT)
-            return 1
-        try:
-            cfg = TriaxialConfig(
-                n_particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
-                seed=args.seed, distribution=args.distribution, d50=args.d50, spread=args.spread,
-                aspect=args.aspect, kappa=args.kappa, inertial_number=args.inertial_number,
-                consolidation_friction=args.consolidation_friction,
-                local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
-                block_steps=args.block_steps, dt_factor=args.dt_factor,
-            )
-        except ValueError as exc:
-            log.error("%s", exc)
-            return 2
-        out.mkdir(parents=True, exist_ok=True)
-        for old in out.glob("snapshot_*.npz"):
-            old.unlink()
-        run = TriaxialRun(cfg, out, progress=progress)
-    summary = run.run(stop_after_steps=args.stop_after_steps)
-    print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
-    log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
+    cfg = None if args.restart else _config(args)
+    seed, why = on_root(comm, lambda: _start(args, cfg, out), "checking --out")
+
+    def work(stage: Path) -> dict:
+        log.info("DEM triaxial into %s: %s", out, why)
+        run = TriaxialRun.resume(stage, progress=progress) if seed else TriaxialRun(cfg, stage, progress=progress)
+        return run.run(stop_after_steps=args.stop_after_steps)
+
+    # an interrupted or failed run keeps its work next to --out, to be continued
+    with staged(out, comm=comm, seed=seed, keep_partial=True) as stage:
+        summary = on_root(comm, lambda: work(stage), "the DEM run")
+    if comm is None or comm.rank == 0:
+        print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
+        log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
     return 0
 
 
@@ -94,8 +150,11 @@ def register(sub) -> None:
     t.add_argument("--stop-after-steps", type=int, default=None, metavar="N",
                    help="stop (with a checkpoint) at the first block end after step N; "
                    "continue later with --restart")
-    t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz (settings come from the checkpoint)")
-    t.add_argument("--overwrite", action="store_true", help="start again even if DIR holds a run")
+    t.add_argument("--restart", action="store_true",
+                   help="continue the unfinished run kept next to DIR after a failure or Ctrl-C, "
+                   "or the run in DIR/checkpoint.npz (settings come from the checkpoint)")
+    t.add_argument("--overwrite", action="store_true",
+                   help="start anew even if DIR holds a run or an unfinished run is kept")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=run_triaxial)
