@@ -43,8 +43,11 @@ def test_cli_writes_run_json_and_snapshots(cli_run, capsys):
     assert last.wall_forces is not None and last.num_contacts > 0
 
 
-def test_cli_refuses_to_overwrite(cli_run):
-    assert main(["dem", "triaxial", *ARGS, "--out", str(cli_run)]) == 1
+def test_cli_refuses_a_run_with_other_settings(cli_run, capsys):
+    before = {p.name: p.read_bytes() for p in cli_run.iterdir()}
+    assert main(["dem", "triaxial", *ARGS, "--seed", "4", "--out", str(cli_run)]) == 2
+    assert "--overwrite replaces it" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in cli_run.iterdir()} == before
 
 
 @pytest.mark.parametrize("phase", ["compaction", "shear"])
@@ -73,10 +76,11 @@ def test_cli_restart_of_finished_run_is_harmless(cli_run):
     assert (cli_run / "snapshot_0002.npz").read_bytes() == before
 
 
-def test_bad_input_is_reported(tmp_path, caplog):
+def test_bad_input_is_reported(tmp_path, capsys):
     assert main(["dem", "triaxial", "--particles", "1", "--out", str(tmp_path / "x"),
                  "--no-progress"]) == 2
-    assert "n_particles" in caplog.text
+    assert "n_particles" in capsys.readouterr().err
     assert main(["dem", "triaxial", "--restart", "--out", str(tmp_path / "none"),
-                 "--no-progress"]) == 1
-    assert "no such file" in caplog.text
+                 "--no-progress"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "none").exists()

@@ -78,7 +78,7 @@ def _good_line(path):
 
 
 @pytest.mark.parametrize("case", ["nan", "header", "grid", "missing"])
-def test_bad_data_sets_fail_naming_file_and_line(dataset, tmp_path, caplog, case):
+def test_bad_data_sets_fail_naming_file_and_line(dataset, tmp_path, capsys, case):
     data = _copy(dataset, tmp_path / "data")
     f3 = data / "stage_03.tsv"
     line = _good_line(f3)
@@ -97,18 +97,17 @@ def test_bad_data_sets_fail_naming_file_and_line(dataset, tmp_path, caplog, case
         f3.unlink()
         expected = re.escape(str(data)) + ".*stage 3 is missing"
     out = tmp_path / "out"
-    with caplog.at_level(logging.ERROR):
-        assert cli.main(["dic", "analyse", str(data), "--out", str(out), "--no-xdmf"]) == 1
-    assert re.search(expected, caplog.text), caplog.text
+    assert cli.main(["dic", "analyse", str(data), "--out", str(out), "--no-xdmf"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(expected, err), err
     assert not out.exists()  # nothing half-written
 
 
-def test_options_override_dic_json(dataset, tmp_path, caplog):
+def test_options_override_dic_json(dataset, tmp_path, capsys):
     out = tmp_path / "out"
-    with caplog.at_level(logging.ERROR):
-        assert cli.main(["dic", "analyse", str(dataset), "--out", str(out), "--no-xdmf",
-                         "--voxel-size", "20"]) == 1
-    assert "implausibly large" in caplog.text
+    assert cli.main(["dic", "analyse", str(dataset), "--out", str(out), "--no-xdmf",
+                     "--voxel-size", "20"]) == 2
+    assert "implausibly large" in capsys.readouterr().err
     assert cli.main(["dic", "analyse", str(dataset), "--out", str(out), "--no-xdmf", "--no-plot",
                      "--mu-cv", "1.5", "--threshold", "0.2", "--central", "0.8"]) == 0
     cal = json.loads((out / "calibration.json").read_text())

@@ -38,15 +38,14 @@ def read(work):
     return read_snapshots(work / "atoms_*.dump", work / "contacts_*.dump")
 
 
-def cli(work, out, caplog):
-    caplog.clear()
-    with caplog.at_level(logging.ERROR):
-        rc = main(["pivs", "--from", "liggghts", "--atoms", str(work / "atoms_*.dump"),
-                   "--contacts", str(work / "contacts_*.dump"), "--out", str(out), "--no-plot"])
-    return rc, caplog.text
+def cli(work, out, capsys):
+    capsys.readouterr()
+    rc = main(["pivs", "--from", "liggghts", "--atoms", str(work / "atoms_*.dump"),
+               "--contacts", str(work / "contacts_*.dump"), "--out", str(out), "--no-plot"])
+    return rc, capsys.readouterr().err
 
 
-def test_cut_in_the_middle_of_a_row(copy, tmp_path, caplog):
+def test_cut_in_the_middle_of_a_row(copy, tmp_path, capsys):
     path = copy / f"contacts_{TIMESTEPS[3]}.dump"
     text = path.read_text()
     lines = text.splitlines(keepends=True)
@@ -57,8 +56,8 @@ def test_cut_in_the_middle_of_a_row(copy, tmp_path, caplog):
     msg = str(err.value)
     assert str(path) in msg and "line 201" in msg and re.search(r"expected \d+ values", msg)
     out = tmp_path / "out"
-    rc, text = cli(copy, out, caplog)
-    assert rc == 1 and str(path) in text and "line 201" in text
+    rc, text = cli(copy, out, capsys)
+    assert rc == 2 and str(path) in text and "line 201" in text
     assert not out.exists()  # no partial output
 
 
@@ -84,7 +83,7 @@ def test_truncated_gzip(dumps, tmp_path):
         read_snapshots(path, dumps / "contacts_*.dump")
 
 
-def test_a_column_removed(copy, tmp_path, caplog):
+def test_a_column_removed(copy, tmp_path, capsys):
     path = copy / f"atoms_{TIMESTEPS[1]}.dump"
     lines = path.read_text().splitlines()
     k = lines[8].split()[2:].index("radius")
@@ -96,8 +95,8 @@ def test_a_column_removed(copy, tmp_path, caplog):
                                                  rf"{re.escape(str(path))} line 9"):
         read(copy)
     out = tmp_path / "out"
-    rc, text = cli(copy, out, caplog)
-    assert rc == 1 and f"{path} line 9" in text and not out.exists()
+    rc, text = cli(copy, out, capsys)
+    assert rc == 2 and f"{path} line 9" in text and not out.exists()
 
 
 def test_a_value_column_missing_in_the_rows_only(copy):
@@ -110,7 +109,7 @@ def test_a_value_column_missing_in_the_rows_only(copy):
         read(copy)
 
 
-def test_timestep_only_in_the_atom_dumps(copy, tmp_path, caplog):
+def test_timestep_only_in_the_atom_dumps(copy, tmp_path, capsys):
     (copy / f"contacts_{TIMESTEPS[4]}.dump").unlink()
     atoms = copy / f"atoms_{TIMESTEPS[4]}.dump"
     with pytest.raises(TimestepMismatchError, match=rf"expected timestep {TIMESTEPS[4]} .* in the "
@@ -118,8 +117,8 @@ def test_timestep_only_in_the_atom_dumps(copy, tmp_path, caplog):
                                                     rf"{re.escape(str(atoms))} line 1"):
         read(copy)
     out = tmp_path / "out"
-    rc, text = cli(copy, out, caplog)
-    assert rc == 1 and str(atoms) in text and not out.exists()
+    rc, text = cli(copy, out, capsys)
+    assert rc == 2 and str(atoms) in text and not out.exists()
 
 
 def test_timestep_only_in_the_contact_dumps(copy):

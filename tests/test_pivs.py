@@ -293,12 +293,12 @@ def test_cli_options_smoothing_reference_mu_cv_and_elastic(tmp_path):
     assert (out / "elastic.json").exists() and not (out / "pivs.png").exists()
 
 
-def test_cli_kinematic_data_needs_mu_cv(tmp_path, caplog):
+def test_cli_kinematic_data_needs_mu_cv(tmp_path, capsys):
     ref = random_packing(200, seed=2)
     snaps = [affine_snapshot(ref, np.diag([0.01, 0.01, -0.03]) * k, k) for k in range(4)]
     save_snapshots(tmp_path / "s", snaps)
-    assert main(["pivs", str(tmp_path / "s"), "--out", str(tmp_path / "o")]) == 1
-    assert "give --mu-cv" in caplog.text and not (tmp_path / "o").exists()
+    assert main(["pivs", str(tmp_path / "s"), "--out", str(tmp_path / "o")]) == 2
+    assert "give --mu-cv" in capsys.readouterr().err and not (tmp_path / "o").exists()
     assert main(["pivs", str(tmp_path / "s"), "--out", str(tmp_path / "o"), "--mu-cv", "0.6",
                  "--cells", "grid:2,2,2"]) == 0
     h = read_csv(tmp_path / "o" / "cell_3.csv")
@@ -313,24 +313,24 @@ def test_cli_kinematic_data_needs_mu_cv(tmp_path, caplog):
     (["--reference", "9"], "reference stage 9 is not among the snapshots (stages 0, 1, 2, 3)"),
     (["--cells", "grid:1,1,6"], "cell 0 (grid 0,0,0)"),
 ])
-def test_cli_bad_inputs_name_the_problem_and_write_nothing(tmp_path, caplog, args, message):
+def test_cli_bad_inputs_name_the_problem_and_write_nothing(tmp_path, capsys, args, message):
     triaxial_lattice(tmp_path / "snaps", stages=4)
     out = tmp_path / "out"
-    assert main(["pivs", str(tmp_path / "snaps"), "--out", str(out), *args]) == 1
-    assert message in caplog.text
+    assert main(["pivs", str(tmp_path / "snaps"), "--out", str(out), *args]) == 2
+    assert message in capsys.readouterr().err
     assert not out.exists()
 
 
-def test_cli_nan_in_a_snapshot_names_the_file(tmp_path, caplog):
+def test_cli_nan_in_a_snapshot_names_the_file(tmp_path, capsys):
     triaxial_lattice(tmp_path / "snaps", stages=3)
     bad = cubic_lattice((4, 4, 6), 1e-3, stage=3)
     bad.positions[16, 0] = np.nan
     path = save_snapshot(tmp_path / "snaps" / "snapshot_0003.npz", bad, validate=False)
-    assert main(["pivs", str(tmp_path / "snaps"), "--out", str(tmp_path / "o")]) == 1
-    assert f"snapshot {path}: positions contain NaN at particle id 17" in caplog.text
+    assert main(["pivs", str(tmp_path / "snaps"), "--out", str(tmp_path / "o")]) == 2
+    assert f"snapshot {path}: positions contain NaN at particle id 17" in capsys.readouterr().err
 
 
-def test_cli_missing_particle_at_a_later_stage(tmp_path, caplog):
+def test_cli_missing_particle_at_a_later_stage(tmp_path, capsys):
     snaps = [cubic_lattice((4, 4, 4), 1e-3, stress=(-1, -1, -1), stage=k) for k in range(2)]
     keep = snaps[1].ids != 5
     s = snaps[1]
@@ -342,8 +342,8 @@ def test_cli_missing_particle_at_a_later_stage(tmp_path, caplog):
                  "branch_vectors"):
         setattr(s, name, getattr(s, name)[wall_or_known])
     save_snapshots(tmp_path / "s", snaps)
-    assert main(["pivs", str(tmp_path / "s"), "--out", str(tmp_path / "o")]) == 1
-    assert "snapshot_0001.npz: cell member id 5 is not among the particle ids" in caplog.text
+    assert main(["pivs", str(tmp_path / "s"), "--out", str(tmp_path / "o")]) == 2
+    assert "snapshot_0001.npz: cell member id 5 is not among the particle ids" in capsys.readouterr().err
 
 
 def test_cli_another_source_is_one_entry_in_sources(tmp_path, monkeypatch):
@@ -361,4 +361,4 @@ def test_cli_another_source_is_one_entry_in_sources(tmp_path, monkeypatch):
     assert main(["pivs", "--from", "lattice", "--stages", "4", "--out", str(out),
                  "--no-plot"]) == 0
     assert read_csv(out / "global.csv").stage.tolist() == [0, 1, 2, 3]
-    assert main(["pivs", "x", "--from", "lattice", "--out", str(tmp_path / "p")]) == 1
+    assert main(["pivs", "x", "--from", "lattice", "--out", str(tmp_path / "p")]) == 2

@@ -18,7 +18,13 @@ from __future__ import annotations
 import argparse
 import logging
 
+from granular_ms.errors import InputError
+
 log = logging.getLogger(__name__)
+
+#: Inputs the demos cache inside their output directory, kept across reruns.
+DEM_CACHE = "dem"
+DATA_CACHE = "data"
 
 
 def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
@@ -88,18 +94,28 @@ def report_dem(summary: dict, out) -> None:
           f"({summary['wall_time_s']['total']:.0f} s on {summary['ranks']} rank(s))")
 
 
+def _checked(make, args):
+    """A workflow configuration from the options; a refused value is bad input."""
+    try:
+        return make(args)
+    except InputError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise InputError(str(exc)) from None
+
+
 def run_dem(args) -> int:
     from mpi4py import MPI
 
+    from granular_ms.staging import staged
     from granular_ms.workflows import dem_multiscale
 
-    try:
-        cfg = dem_config(args)
-    except ValueError as exc:
-        log.error("%s", exc)
-        return 2
-    summary = dem_multiscale.run(args.out, cfg)
-    if MPI.COMM_WORLD.rank == 0:
+    comm = MPI.COMM_WORLD
+    cfg = _checked(dem_config, args)
+    # the DEM run in OUT/dem is a cache: the new result starts from it
+    with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
+        summary = dem_multiscale.run(stage, cfg, comm)
+    if comm.rank == 0:
         report_dem(summary, args.out)
     return 0
 
@@ -155,19 +171,43 @@ def report_experiment(summary: dict, out) -> None:
 def run_experiment(args) -> int:
     from mpi4py import MPI
 
-    from granular_ms.dic.errors import DicError
+    from granular_ms.staging import staged
     from granular_ms.workflows import experiment_multiscale
 
-    try:
-        cfg = experiment_config(args)
-        summary = experiment_multiscale.run(args.out, cfg)
-    except (DicError, ValueError) as exc:
-        if MPI.COMM_WORLD.rank == 0:
-            log.error("%s", exc)
-        return 1
-    if MPI.COMM_WORLD.rank == 0:
+    comm = MPI.COMM_WORLD
+    cfg = _checked(experiment_config, args)
+    # the manufactured data set in OUT/data is a cache: the new result starts from it
+    carry = (DATA_CACHE,) if cfg.data is None else ()
+    inputs = (cfg.data,) if cfg.data is not None else ()
+    with staged(args.out, comm=comm, carry=carry, inputs=inputs) as stage:
+        summary = experiment_multiscale.run(stage, cfg, comm)
+        if cfg.data is None:
+            summary = _data_moved(summary, stage, args.out, comm)
+    if comm.rank == 0:
         report_experiment(summary, args.out)
     return 0
+
+
+def _data_moved(summary: dict, stage, out, comm) -> dict:
+    """``summary.json`` names the cached data set where it will be once the result is in place."""
+    import json
+    from pathlib import Path
+
+    from granular_ms.atomic import atomic_write
+
+    summary = {**summary, "data": str(Path(out) / DATA_CACHE)}
+    if comm.rank == 0:
+        text = json.dumps(summary, indent=2, default=_plain) + "\n"
+        atomic_write(Path(stage) / "summary.json", lambda fh: fh.write(text), text=True)
+    return summary
+
+
+def _plain(x):
+    import numpy as np
+
+    if isinstance(x, (np.generic, np.ndarray)):
+        return x.tolist()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
 def register(sub) -> None:

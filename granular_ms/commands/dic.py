@@ -138,53 +138,61 @@ def _beta_curve(text: str):
 
 
 def run_synthesize(args) -> int:
+    from granular_ms.dic.dataset import STAGE_PREFIX
     from granular_ms.dic.synthesize import Spec, synthesize
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import on_root, world
 
-    try:
-        extra = {}
-        if args.beta_curve:
-            extra["beta_gamma"], extra["beta_values"] = _beta_curve(args.beta_curve)
-        spec = Spec(diameter=args.diameter, height=args.height, voxel_size=args.voxel_size,
-                    spacing=args.spacing, confining=args.confining, young=args.young,
-                    poisson=args.poisson, mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
-                    hardening_stages=args.hardening_stages,
-                    hardening_increment=args.hardening_increment, band_stages=args.band_stages,
-                    band_increment=args.band_increment, band_dip=args.band_dip,
-                    band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
-                    noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
-                    displacements="total" if args.total else "incremental", seed=args.seed, **extra)
-        truth = synthesize(args.out, spec, overwrite=args.force)
-    except DicError as exc:
-        log.error("%s", exc)
-        return 1
-    print(f"manufactured data set: {len(truth['files'])} stages, {truth['nodes']['total']} nodes, "
-          f"peak stage {truth['peak_stage']}, mu_cv {truth['mu_cv']}, G {truth['shear_modulus']:.4g} Pa; "
-          f"written to {args.out}/ (answer in {args.out}/truth.json)")
+    extra = {}
+    if args.beta_curve:
+        extra["beta_gamma"], extra["beta_values"] = _beta_curve(args.beta_curve)
+    spec = Spec(diameter=args.diameter, height=args.height, voxel_size=args.voxel_size,
+                spacing=args.spacing, confining=args.confining, young=args.young,
+                poisson=args.poisson, mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
+                hardening_stages=args.hardening_stages,
+                hardening_increment=args.hardening_increment, band_stages=args.band_stages,
+                band_increment=args.band_increment, band_dip=args.band_dip,
+                band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
+                noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
+                displacements="total" if args.total else "incremental", seed=args.seed, **extra)
+    out: Path = args.out
+    old = sorted(out.glob(f"{STAGE_PREFIX}*")) if out.is_dir() else []
+    if old and not args.force:
+        raise DicError(f"{out}: already holds stage files ({old[0].name}, ...); choose an empty "
+                       "directory, or --force to replace the data set")
+    comm = world()
+    with staged(out, comm=comm, option="OUT") as stage:
+        truth = on_root(comm, lambda: synthesize(stage, spec), "writing the data set")
+    if comm is None or comm.rank == 0:
+        print(f"manufactured data set: {len(truth['files'])} stages, {truth['nodes']['total']} nodes, "
+              f"peak stage {truth['peak_stage']}, mu_cv {truth['mu_cv']}, G {truth['shear_modulus']:.4g} Pa; "
+              f"written to {out}/ (answer in {out}/truth.json)")
     return 0
 
 
 def run_analyse(args) -> int:
-    try:
-        from mpi4py import MPI
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import world
 
-        comm = MPI.COMM_WORLD
-    except ImportError:  # pragma: no cover - the pure analysis does not need MPI
-        comm = None
+    comm = world()
     rank = comm.rank if comm is not None else 0
-    try:
-        written = _analyse(args, comm, rank)
-    except DicError as exc:
-        if rank == 0:
-            log.error("%s", exc)
-        return 1
+    a = _analyse(args)
+    # the files of a run go to --out together, or not at all (no mix with an older analysis)
+    with staged(args.out, comm=comm, inputs=[args.dir]) as stage:
+        written = _write(args, a, stage, comm)
     if rank == 0:
-        for path in written:
-            print(f"wrote {path}")
+        c = a.calibration
+        print(f"{a.num_stages} stages, {len(a.elements)} elements kept "
+              f"({a.cropping.report['dropped_nodes']} bad nodes), {int(a.in_band.sum())} in the band; "
+              f"peak stage {c.peak_stage}, elastic stages 1..{c.last_elastic_stage}; "
+              f"mu_cv = {c.mu_cv:.4f}, G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:g}); "
+              f"beta outside frozen at {a.beta_outside[-1]:.4f}")
+        for name in written:
+            print(f"wrote {args.out / name}")
     return 0
 
 
-def _analyse(args, comm, rank):
-    from granular_ms.dic import output
+def _analyse(args):
     from granular_ms.dic.analysis import analyse_dataset
     from granular_ms.dic.dataset import open_dataset
     from granular_ms.dic.grid import Specimen
@@ -196,22 +204,27 @@ def _analyse(args, comm, rank):
     if args.specimen is not None:
         cx, cy, r, zb, zt = args.specimen
         specimen = Specimen((cx, cy), r, zb, zt)
-    a = analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
-                        central=args.central, confining=args.confining, poisson=args.poisson,
-                        fit_fraction=args.fit_fraction, onset_tolerance=args.onset_tolerance,
-                        mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
-                        critical_stage=args.critical_stage, average=args.average)
-    out: Path = args.out
-    written = []
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        written += output.write_all(out, a)
+    return analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
+                           central=args.central, confining=args.confining, poisson=args.poisson,
+                           fit_fraction=args.fit_fraction, onset_tolerance=args.onset_tolerance,
+                           mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
+                           critical_stage=args.critical_stage, average=args.average)
+
+
+def _write(args, a, stage: Path, comm) -> list[str]:
+    """The analysis' files into ``stage``: tables and figure on rank 0, XDMF collectively."""
+    from granular_ms.dic import output
+    from granular_ms.workflows.parallel import on_root
+
+    def tables() -> list[str]:
+        written = output.write_all(stage, a)
         if not args.no_plot:
             from granular_ms.dic.figures import plot_analysis
 
-            written.append(plot_analysis(a, out / "dic.png", title=f"DIC analysis of {args.dir}"))
-    if comm is not None:
-        comm.Barrier()
+            written.append(plot_analysis(a, stage / "dic.png", title=f"DIC analysis of {args.dir}"))
+        return [Path(p).name for p in written]
+
+    written = on_root(comm, tables, "writing the analysis")
     if not args.no_xdmf:
         try:
             import dolfinx  # noqa: F401
@@ -220,12 +233,6 @@ def _analyse(args, comm, rank):
         else:
             from granular_ms.dic.xdmf import write_strain_fields
 
-            written.append(write_strain_fields(out / "strain_fields.xdmf", a, comm))
-    if rank == 0:
-        c = a.calibration
-        print(f"{a.num_stages} stages, {len(a.elements)} elements kept "
-              f"({a.cropping.report['dropped_nodes']} bad nodes), {int(a.in_band.sum())} in the band; "
-              f"peak stage {c.peak_stage}, elastic stages 1..{c.last_elastic_stage}; "
-              f"mu_cv = {c.mu_cv:.4f}, G = {c.shear_modulus:.4g} Pa (nu = {c.poisson:g}); "
-              f"beta outside frozen at {a.beta_outside[-1]:.4f}")
+            write_strain_fields(stage / "strain_fields.xdmf", a, comm)
+            written.append("strain_fields.xdmf")
     return written

@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
-from granular_ms.micro.cells import CellError
 from granular_ms.micro.history import GLOBAL, INCREMENTS, piv_histories
 from granular_ms.micro.snapshot import Snapshot, SnapshotError, load_snapshots
 from granular_ms.pivs import PivError, elastic_constants, save_histories, write_csv
@@ -137,14 +136,19 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        return _run(args)
-    except (SnapshotError, CellError, PivError) as exc:
-        log.error("%s", exc)
-        return 1
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import on_root, world
+
+    comm = world()
+    with staged(args.out, comm=comm, inputs=args.snapshots or ()) as stage:
+        lines = on_root(comm, lambda: _run(args, stage), "the PIV extraction")
+    if comm is None or comm.rank == 0:
+        print("\n".join(lines))
+    return 0
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, out: Path) -> list[str]:
+    """Compute, then write into ``out`` (the staging directory); returns the report lines."""
     if args.source != "snapshots" and args.snapshots:
         raise SnapshotError(f"SNAPSHOTS are read only with --from snapshots, not with --from "
                             f"{args.source}")
@@ -166,8 +170,6 @@ def _run(args: argparse.Namespace) -> int:
         extra = {key: {"timestep": np.array([step_of[int(k)] for k in h.stage], dtype=np.int64)}
                  for key, h in histories.items()}
 
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     written = [save_histories(out / "pivs.npz", histories)]
     for key, h in histories.items():
         written.append(write_csv(out / f"{key}.csv", h, extra.get(key)))
@@ -180,13 +182,11 @@ def _run(args: argparse.Namespace) -> int:
         written.append(plot_pivs(histories, out / "pivs.png",
                                  title=f"PIVs: {len(histories) - 1} cells ({args.cells})"))
     g = histories[GLOBAL]
-    print(f"{len(histories) - 1} cells, {g.num_stages} stages "
-          f"({int(g.stage[0])}..{int(g.stage[-1])}); global at the last stage: "
-          f"γ = {g.gamma[-1]:.4g}, ε_v = {g.eps_v[-1]:.4g}, μ = {g.mu[-1]:.4g}, "
-          f"β = {g.beta[-1]:.4g}")
-    for path in written:
-        print(f"wrote {path}")
-    return 0
+    lines = [f"{len(histories) - 1} cells, {g.num_stages} stages "
+             f"({int(g.stage[0])}..{int(g.stage[-1])}); global at the last stage: "
+             f"γ = {g.gamma[-1]:.4g}, ε_v = {g.eps_v[-1]:.4g}, μ = {g.mu[-1]:.4g}, "
+             f"β = {g.beta[-1]:.4g}"]
+    return lines + [f"wrote {args.out / Path(path).name}" for path in written]
 
 
 def _elastic(history, q_max: float) -> dict:
