@@ -1,7 +1,6 @@
 """``granular-ms dic synthesize`` → ``granular-ms dic analyse``: files, columns, values, errors."""
 
 import json
-import logging
 import re
 
 import numpy as np

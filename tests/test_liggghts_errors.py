@@ -7,7 +7,6 @@ a column removed, a timestep missing from one dump, an unknown id, an atom missi
 from __future__ import annotations
 
 import gzip
-import logging
 import re
 import shutil
 
