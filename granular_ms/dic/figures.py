@@ -65,8 +65,10 @@ def plot_analysis(a, path: str | Path, title: str | None = None) -> Path:
     finite = beta[np.isfinite(beta)]
     lim = float(np.percentile(np.abs(finite), 98)) if finite.size else 1.0
     ax_b.scatter(1e3 * s[near], 1e3 * z[near], c="0.85", s=size, marker="s")
-    sc = ax_b.scatter(1e3 * s[near], 1e3 * z[near], c=beta, s=size, marker="s", cmap="coolwarm",
-                      vmin=-lim, vmax=lim)
+    # only finite values: matplotlib fails on a colour array without any
+    shown = np.isfinite(beta)
+    sc = ax_b.scatter(1e3 * s[near][shown], 1e3 * z[near][shown], c=beta[shown], s=size,
+                      marker="s", cmap="coolwarm", vmin=-lim, vmax=lim)
     fig.colorbar(sc, ax=ax_b, label=r"element $\beta = \Delta\varepsilon_v/\Delta\varepsilon_s$")
     ax_b.set_title(f"increment {after - 1}→{after} (grey: not shearing)", fontsize="small")
     for ax in (ax_g, ax_b):
