@@ -3,9 +3,10 @@
 :func:`installed` makes SIGINT and SIGTERM (which ``mpirun`` sends its ranks when it is
 interrupted) raise ``KeyboardInterrupt``, so that ``finally`` blocks run and a staged result
 is discarded. Inside :func:`deferred` the signal only sets a flag, and the interrupt is raised
-when the block ends: an exception raised while a compiled kernel holds the interpreter comes
-out as chains of ``SystemError``, so the DEM runs each kernel block inside :func:`deferred`
-and stops between blocks.
+at the next :func:`check` or when the block ends: an exception raised while a compiled kernel
+holds the interpreter comes out as chains of ``SystemError``, and one raised while a file is
+being zipped leaves a broken file object behind, so the DEM runs inside :func:`deferred` and
+checks between its compiled blocks.
 """
 
 from __future__ import annotations
@@ -40,6 +41,14 @@ def installed():
             signal.signal(sig, handler)
 
 
+def check() -> None:
+    """Raise the interrupt held by :func:`deferred` now (a safe point between two steps)."""
+    global _pending
+    if _pending:
+        _pending = False
+        raise KeyboardInterrupt
+
+
 @contextlib.contextmanager
 def deferred():
     """Hold an interrupt arriving inside the block until the block ends, then raise it."""
@@ -54,4 +63,4 @@ def deferred():
         raise KeyboardInterrupt
 
 
-__all__ = ["deferred", "installed"]
+__all__ = ["check", "deferred", "installed"]

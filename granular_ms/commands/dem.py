@@ -57,9 +57,9 @@ def _start(args, cfg, out: Path) -> tuple[Path | None, str]:
     """Where the run starts from: (directory to continue, or None for a new run, and why).
 
     ``--restart`` continues the unfinished run kept next to ``out`` if there is one, else the
-    run in ``out``. Without it, a run with the same settings in either place is continued
-    (a finished one is only rewritten), and ``out`` holding a run with other settings needs
-    ``--overwrite``; ``--overwrite`` always starts anew.
+    run in ``out``. Without it, a run with the same settings in either place is continued (a
+    continued run is bit-identical to an uninterrupted one; a finished one is only rewritten),
+    and ``out`` holding a run with other settings is replaced only with ``--overwrite``.
     """
     from granular_ms.dem.checkpoint import CheckpointError
     from granular_ms.dem.triaxial import CHECKPOINT
@@ -72,13 +72,11 @@ def _start(args, cfg, out: Path) -> tuple[Path | None, str]:
                 return place, f"continuing the run in {place}"
         raise CheckpointError(f"--restart: no such file {out / CHECKPOINT} (and no unfinished "
                               f"run in {partial})")
-    if args.overwrite:
-        return None, "a new run (--overwrite)"
     wanted = cfg.to_dict()
     for place in (partial, out):
         if _settings_of(place) == wanted:
             return place, f"continuing the run with the same settings in {place}"
-    if _settings_of(out) is not None or (out / CHECKPOINT).exists():
+    if not args.overwrite and (out / CHECKPOINT).exists():
         raise InputError(f"--out {out}: holds a DEM run with other settings ({CHECKPOINT}); "
                          "--restart continues it, --overwrite replaces it")
     return None, "a new run"
@@ -154,7 +152,7 @@ def register(sub) -> None:
                    help="continue the unfinished run kept next to DIR after a failure or Ctrl-C, "
                    "or the run in DIR/checkpoint.npz (settings come from the checkpoint)")
     t.add_argument("--overwrite", action="store_true",
-                   help="start anew even if DIR holds a run or an unfinished run is kept")
+                   help="replace a run with other settings in DIR")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=run_triaxial)

@@ -265,8 +265,8 @@ class TriaxialRun:
     # ------------------------------------------------------------------ running
     def _block(self, nsteps: int) -> dict:
         t0 = time.perf_counter()
-        with interrupts.deferred():  # Ctrl-C stops the run between compiled blocks
-            self.engine.run(nsteps)
+        self.engine.run(nsteps)
+        interrupts.check()  # Ctrl-C stops the run here, between compiled blocks
         self.kernel_time += time.perf_counter() - t0
         row = self.measure()
         self.history.append(row)
@@ -275,7 +275,12 @@ class TriaxialRun:
     def run(self, stop_after_steps: int | None = None) -> dict:
         """Run to the end (or, if ``stop_after_steps`` is given, stop at the first block end at or
         after that step, write the checkpoint and return with ``completed`` false).
-        Returns the summary (also written to ``out/run.json``)."""
+        Returns the summary (also written to ``out/run.json``). Ctrl-C stops the run between
+        two blocks, never inside a kernel or while a file is written."""
+        with interrupts.deferred():
+            return self._run(stop_after_steps)
+
+    def _run(self, stop_after_steps: int | None) -> dict:
         t_start = time.perf_counter()
         wall_before = self.wall_time
         if self.engine is None:
