@@ -152,14 +152,39 @@ def run_cli(args: Sequence, *, cwd: str | os.PathLike, ranks: int = 1, timeout: 
 
 def assert_clean_error(res: Result, code: int, *needles: str) -> str:
     """Exit ``code``, no traceback anywhere, exactly one error line on stderr holding every
-    needle (the file, key or option it names); returns that line."""
+    needle (the file, key or option it names); returns that line (and records the case in
+    the table of :data:`TABLE_VARIABLE`)."""
     assert "Traceback" not in res.stdout + res.stderr, res.describe()
     assert res.code == code, res.describe()
     lines = res.error_lines
     assert len(lines) == 1, "expected one error line\n" + res.describe()
     for needle in needles:
         assert str(needle) in lines[0], f"{needle!r} not in the error line\n" + res.describe()
+    record(res, lines[0])
     return lines[0]
+
+
+#: Environment variable naming a file to which every checked case appends a table row.
+TABLE_VARIABLE = "GRANULAR_MS_CASE_TABLE"
+
+
+def record(res: Result, message: str) -> None:
+    """Append ``| case | command | exit | message |`` to the file named by TABLE_VARIABLE."""
+    path = os.environ.get(TABLE_VARIABLE)
+    if not path:
+        return
+    case = os.environ.get("PYTEST_CURRENT_TEST", "").split(" ")[0].split("::")[-1]
+    argv = list(res.argv)
+    ranks = ""
+    if argv[0] == MPIRUN[0]:
+        ranks = f"mpirun -n {argv[argv.index('-n') + 1]} "
+        argv = argv[argv.index("-n") + 2:]
+    if argv[0] == sys.executable:
+        argv = argv[2:]
+    command = ranks + " ".join(["granular-ms", *argv[1:]])
+    cell = message.replace("|", "\\|")
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write(f"| {case} | `{command}` | {res.code} | {cell} |\n")
 
 
 def assert_success(res: Result) -> None:
@@ -222,6 +247,7 @@ def small_triaxial(path: str | os.PathLike, *, size: float = 0.004, axial_strain
     return path
 
 
-__all__ = ["MPIRUN", "Result", "SMALL_TRIAXIAL", "TIMEOUT", "assert_clean_error",
+__all__ = ["MPIRUN", "Result", "SMALL_TRIAXIAL", "TABLE_VARIABLE", "TIMEOUT", "assert_clean_error",
            "assert_no_leftovers", "assert_success", "assert_unchanged", "cli_command",
-           "copy_tree", "environment", "leftovers", "run_cli", "small_triaxial", "tree_digest"]
+           "copy_tree", "environment", "leftovers", "record", "run_cli", "small_triaxial",
+           "tree_digest"]

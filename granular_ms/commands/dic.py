@@ -176,9 +176,9 @@ def run_analyse(args) -> int:
 
     comm = world()
     rank = comm.rank if comm is not None else 0
-    a = _analyse(args)
     # the files of a run go to --out together, or not at all (no mix with an older analysis)
     with staged(args.out, comm=comm, inputs=[args.dir]) as stage:
+        a = _analyse(args)
         written = _write(args, a, stage, comm)
     if rank == 0:
         c = a.calibration

@@ -1,0 +1,437 @@
+"""Bad input, failed runs and Ctrl-C, through the command line as a user runs it.
+
+Every case runs ``granular-ms`` in a subprocess (serially or under ``mpirun -n 2``, with a
+timeout that fails the test) and checks the exit code, the one error line naming the file,
+key or option, that no traceback is printed, and that a previous result in ``--out`` is
+byte-identical afterwards, with no staging directory left next to it. The cases launch
+``mpirun`` themselves, so they carry no ``mpi`` marker and run once, in the serial pass.
+
+``GRANULAR_MS_CASE_TABLE=FILE`` writes the table of cases (command, exit code, message) to
+``FILE`` (``scripts/bad-input-table``).
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from cli_cases import (assert_clean_error, assert_no_leftovers, assert_success, assert_unchanged,
+                       copy_tree, leftovers, run_cli, small_triaxial, tree_digest)
+
+DEM = ["--particles", "120", "--axial-strain", "0.004", "--snapshot-spacing", "0.002",
+       "--inertial-number", "5e-3", "--seed", "3", "--block-steps", "500", "--no-progress"]
+#: A longer run of the same sample, to be interrupted while it shears.
+DEM_LONG = [*DEM[:2], "--axial-strain", "0.02", *DEM[4:]]
+#: A small manufactured DIC data set (a few seconds to analyse).
+DIC = ["--spacing", "40", "--seed", "2"]
+
+
+def _staging_holds(out: Path, name: str):
+    """True once a staging directory of ``out`` holds ``name``: the run is under way."""
+    return lambda: any(os.path.exists(os.path.join(p, name))
+                       for p in glob.glob(str(out.parent / f".{out.name}.staging-*")))
+
+
+# ------------------------------------------------------------------------------ prepared results
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """Configurations and one good result of each command, made once."""
+    root = tmp_path_factory.mktemp("bad_input")
+    small_triaxial(root / "small.toml")
+    assert_success(run_cli(["triaxial", "small.toml", "--out", "triaxial"], cwd=root))
+    assert_success(run_cli(["dem", "triaxial", *DEM, "--out", "dem"], cwd=root))
+    assert_success(run_cli(["pivs", "dem", "--out", "pivs", "--no-plot"], cwd=root))
+    assert_success(run_cli(["dic", "synthesize", "data", *DIC], cwd=root))
+    assert_success(run_cli(["dic", "analyse", "data", "--out", "analysis", "--no-xdmf"], cwd=root))
+    return root
+
+
+@pytest.fixture
+def work(base, tmp_path):
+    """A fresh directory with copies of the good results (each case may damage its own)."""
+    for name in ("triaxial", "dem", "pivs", "data", "analysis"):
+        copy_tree(base / name, tmp_path / name)
+    shutil.copy(base / "small.toml", tmp_path / "small.toml")
+    return tmp_path
+
+
+def _config(work: Path, name: str, **kw) -> Path:
+    return small_triaxial(work / name, **kw)
+
+
+# ------------------------------------------------------------------------------ --out
+OUT_CASES = {
+    "under /proc": ("/proc/granular-ms-out", "cannot write in /proc"),
+    "an existing file": ("small.toml", "exists and is not a directory"),
+    "below a file": ("small.toml/sub", "is not a directory"),
+    "the current directory": (".", "is the current directory"),
+    "the root directory": ("/", "root directory"),
+}
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+@pytest.mark.parametrize("case", sorted(OUT_CASES))
+def test_triaxial_unusable_out(work, case, ranks):
+    out, message = OUT_CASES[case]
+    before = tree_digest(work)
+    res = run_cli(["triaxial", "small.toml", "--out", out], cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "--out", message)
+    assert_unchanged(work, before)
+
+
+def test_triaxial_out_holding_its_configuration(work):
+    (work / "cfg").mkdir()
+    _config(work, "cfg/run.toml")
+    before = tree_digest(work)
+    res = run_cli(["triaxial", "cfg/run.toml", "--out", "cfg"], cwd=work)
+    assert_clean_error(res, 2, "--out cfg", "holds the input cfg/run.toml")
+    assert_unchanged(work, before)
+
+
+def test_triaxial_output_dir_of_the_configuration_unwritable(work):
+    cfg = work / "out.toml"
+    cfg.write_text((work / "small.toml").read_text().replace('dir = "out"', 'dir = "/proc/x"'))
+    res = run_cli(["triaxial", "out.toml"], cwd=work, ranks=2)
+    assert_clean_error(res, 2, "out.toml: [output] dir", "/proc/x")
+
+
+@pytest.mark.parametrize("command", [
+    ["pivs", "dem", "--no-plot"],
+    ["dic", "analyse", "data", "--no-xdmf"],
+    ["dem", "triaxial", *DEM],
+    ["demo", "experiment-multiscale"],
+    ["demo", "dem-multiscale"],
+], ids=["pivs", "dic-analyse", "dem-triaxial", "demo-experiment", "demo-dem"])
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_other_commands_unusable_out(work, command, ranks):
+    before = tree_digest(work)
+    res = run_cli([*command, "--out", "/proc/granular-ms-out"], cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "--out /proc/granular-ms-out")
+    assert_unchanged(work, before)
+
+
+def test_dic_synthesize_out_is_a_file(work):
+    res = run_cli(["dic", "synthesize", "small.toml", *DIC], cwd=work)
+    assert_clean_error(res, 2, "OUT small.toml", "not a directory")
+
+
+# ------------------------------------------------------------------------------ configuration files
+CONFIG_CASES = {
+    "missing": (None, "no such configuration file"),
+    "a directory": ("dir", "is a directory"),
+    "not UTF-8": (b"[mesh]\nkind = \"cyl\xe9nder\"\n", "not UTF-8"),
+    "not TOML": ("[mesh\nkind = 1\n", "not valid TOML"),
+    "unknown table": ("small+[extra]\na = 1\n", "unknown table(s) ['extra']"),
+    "unknown key": ("small:steps = 3:steps = 3\nsweeps = 2", "unknown key(s) ['sweeps']"),
+    "unknown mesh kind": ('small:kind = "cylinder":kind = "sphere"', "[mesh]"),
+    "unknown provider": ('small:name = "constant":name = "oracle"', "[provider] unknown provider 'oracle'"),
+    "text for a number": ("small:mu = 1.2:mu = \"1,2\"", "[provider]"),
+    "missing table file": ('small:name = "constant"\nmu = 1.2\nbeta = 0.2:name = "table"\nfile = "nope.csv"',
+                           "[provider]"),
+}
+
+
+def _write_case(work: Path, spec) -> Path:
+    path = work / "case.toml"
+    if spec is None:
+        return path
+    if spec == "dir":
+        path.mkdir()
+    elif isinstance(spec, bytes):
+        path.write_bytes(spec)
+    elif spec.startswith("small+"):
+        path.write_text((work / "small.toml").read_text() + spec[len("small+"):])
+    elif spec.startswith("small:"):
+        _, old, new = spec.split(":", 2)
+        text = (work / "small.toml").read_text()
+        assert old in text
+        path.write_text(text.replace(old, new))
+    else:
+        path.write_text(spec)
+    return path
+
+
+@pytest.mark.parametrize("case", sorted(CONFIG_CASES))
+def test_triaxial_bad_configuration_into_a_good_result(work, case):
+    spec, message = CONFIG_CASES[case]
+    _write_case(work, spec)
+    before = tree_digest(work / "triaxial")
+    res = run_cli(["triaxial", "case.toml", "--out", "triaxial"], cwd=work)
+    assert_clean_error(res, 2, "case.toml", message)
+    assert_unchanged(work / "triaxial", before)
+    assert_no_leftovers(work / "triaxial")
+
+
+def test_triaxial_bad_configuration_on_two_ranks_is_reported_once(work):
+    _write_case(work, CONFIG_CASES["unknown key"][0])
+    res = run_cli(["triaxial", "case.toml", "--out", "triaxial"], cwd=work, ranks=2)
+    assert_clean_error(res, 2, "case.toml", "sweeps")
+
+
+def test_verbose_shows_the_traceback(work):
+    res = run_cli(["-v", "triaxial", "missing.toml"], cwd=work)
+    assert res.code == 2 and "Traceback" in res.stderr
+    assert len(res.error_lines) == 1 and "missing.toml" in res.error_lines[0]
+
+
+def test_usage_error_exits_2(work):
+    res = run_cli(["triaxial"], cwd=work, ranks=2)
+    assert res.code == 2 and "Traceback" not in res.stderr
+    assert len(res.error_lines) == 1 and "config" in res.error_lines[0]
+
+
+# ------------------------------------------------------------------------------ failed runs
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_triaxial_refused_value_leaves_the_previous_result(work, ranks):
+    _config(work, "bad.toml", beta=-10.0)
+    before = tree_digest(work / "triaxial")
+    res = run_cli(["triaxial", "bad.toml", "--out", "triaxial"], cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "bad.toml", "beta")
+    assert_unchanged(work / "triaxial", before)
+    assert_no_leftovers(work / "triaxial")
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_triaxial_newton_failure_leaves_the_previous_result(work, ranks):
+    _config(work, "newton.toml", extra="[solver]\nrtol = 1e-30\nmax_iterations = 1\nmax_cuts = 0\n")
+    before = tree_digest(work / "triaxial")
+    res = run_cli(["triaxial", "newton.toml", "--out", "triaxial"], cwd=work, ranks=ranks)
+    assert_clean_error(res, 1, "Newton")
+    assert_unchanged(work / "triaxial", before)
+    assert_no_leftovers(work / "triaxial")
+
+
+def test_triaxial_failure_into_a_new_directory_creates_nothing(work):
+    _config(work, "bad.toml", beta=-10.0)
+    res = run_cli(["triaxial", "bad.toml", "--out", "new/deeper/out"], cwd=work)
+    assert_clean_error(res, 2, "bad.toml")
+    assert not (work / "new").exists()
+
+
+def test_triaxial_rerun_with_fewer_outputs_leaves_no_stale_files(work):
+    _config(work, "noxdmf.toml", extra="")
+    cfg = work / "noxdmf.toml"
+    cfg.write_text(cfg.read_text().replace('dir = "out"', 'dir = "out"\nxdmf = false'))
+    assert {p.name for p in (work / "triaxial").iterdir()} >= {"fields.xdmf", "fields.h5"}
+    assert_success(run_cli(["triaxial", "noxdmf.toml", "--out", "triaxial"], cwd=work))
+    assert {p.name for p in (work / "triaxial").iterdir()} == {"curves.csv", "summary.json"}
+    assert_no_leftovers(work / "triaxial")
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_triaxial_ctrl_c_in_the_middle_leaves_the_previous_result(work, ranks):
+    _config(work, "long.toml", size=0.002, steps=40, axial_strain=0.03)
+    out = work / "triaxial"
+    before = tree_digest(out)
+    res = run_cli(["triaxial", "long.toml", "--out", "triaxial"], cwd=work, ranks=ranks,
+                  interrupt_when=_staging_holds(out, "fields.h5"))
+    # Open MPI's mpirun exits 1 when it is interrupted; a single process exits 130
+    assert_clean_error(res, 130 if ranks == 1 else 1)
+    assert res.error_lines[0].endswith("triaxial: interrupted")
+    assert "SystemError" not in res.stderr
+    assert_unchanged(out, before)
+    assert_no_leftovers(out)
+
+
+# ------------------------------------------------------------------------------ dem triaxial
+def test_dem_bad_option_keeps_the_snapshots_of_a_directory(work):
+    snaps = work / "snaps"
+    snaps.mkdir()
+    for p in (work / "dem").glob("snapshot_*.npz"):
+        shutil.copy(p, snaps / p.name)
+    before = tree_digest(snaps)
+    res = run_cli(["dem", "triaxial", *DEM, "--kappa", "-1", "--out", "snaps"], cwd=work)
+    assert_clean_error(res, 2, "kappa")
+    assert_unchanged(snaps, before)
+
+
+def test_dem_bad_option_creates_no_directory(work):
+    res = run_cli(["dem", "triaxial", "--particles", "1", "--out", "new", "--no-progress"], cwd=work)
+    assert_clean_error(res, 2, "n_particles")
+    assert not (work / "new").exists()
+    assert_no_leftovers(work / "new")
+
+
+def test_dem_restart_without_a_checkpoint(work):
+    (work / "empty").mkdir()
+    res = run_cli(["dem", "triaxial", "--restart", "--out", "empty", "--no-progress"], cwd=work)
+    assert_clean_error(res, 2, "--restart", "checkpoint.npz")
+    assert list((work / "empty").iterdir()) == []
+
+
+def test_dem_other_settings_into_a_run_need_overwrite(work):
+    before = tree_digest(work / "dem")
+    res = run_cli(["dem", "triaxial", *DEM, "--seed", "4", "--out", "dem"], cwd=work)
+    assert_clean_error(res, 2, "--out dem", "--overwrite")
+    assert_unchanged(work / "dem", before)
+
+
+def test_dem_leftover_checkpoint_does_not_block_a_rerun(work):
+    snaps = sorted(p.name for p in (work / "dem").glob("snapshot_*.npz"))
+    res = run_cli(["dem", "triaxial", *DEM, "--out", "dem"], cwd=work)
+    assert_success(res)
+    assert "continuing the run with the same settings" in res.stderr
+    assert sorted(p.name for p in (work / "dem").glob("snapshot_*.npz")) == snaps
+    assert_no_leftovers(work / "dem")
+
+
+def test_dem_unreadable_kept_run_is_run_anew(work):
+    partial = work / ".fresh.partial"
+    partial.mkdir()
+    (partial / "checkpoint.npz").write_bytes(b"not a zip file")
+    res = run_cli(["dem", "triaxial", *DEM, "--out", "fresh"], cwd=work)
+    assert_success(res)
+    assert json.loads((work / "fresh" / "run.json").read_text())["completed"]
+    assert_no_leftovers(work / "fresh")
+
+
+def test_dem_ctrl_c_keeps_the_previous_run_and_the_same_command_continues(work):
+    out = work / "dem"
+    before = tree_digest(out)
+    command = ["dem", "triaxial", *DEM_LONG, "--overwrite", "--out", "dem"]
+    res = run_cli(command, cwd=work, interrupt_when=_staging_holds(out, "snapshot_0002.npz"))
+    assert_clean_error(res, 130)
+    assert "SystemError" not in res.stderr and "Exception ignored" not in res.stderr
+    assert_unchanged(out, before)
+    assert [p.name for p in leftovers(out)] == [".dem.partial"]
+    res = run_cli(command, cwd=work)
+    assert_success(res)
+    assert "continuing the run with the same settings in" in res.stderr
+    run = json.loads((out / "run.json").read_text())
+    assert run["completed"] and len(run["snapshots"]) == 11
+    assert_no_leftovers(out)
+
+
+def test_dem_on_two_ranks_runs_once(work):
+    res = run_cli(["dem", "triaxial", *DEM, "--out", "two"], cwd=work, ranks=2)
+    assert_success(res)
+    assert res.stdout.count('"n_particles"') == 1
+    assert sorted(p.name for p in (work / "two").glob("snapshot_*.npz")) == [
+        "snapshot_0000.npz", "snapshot_0001.npz", "snapshot_0002.npz"]
+
+
+# ------------------------------------------------------------------------------ pivs
+def test_pivs_rerun_with_fewer_cells_leaves_no_stale_cell_files(work):
+    assert (work / "pivs" / "cell_7.csv").exists()
+    assert_success(run_cli(["pivs", "dem", "--cells", "grid:1,1,2", "--out", "pivs", "--no-plot"],
+                           cwd=work))
+    assert sorted(p.name for p in (work / "pivs").iterdir()) == [
+        "cell_0.csv", "cell_1.csv", "global.csv", "pivs.npz"]
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_pivs_bad_cells_leave_the_previous_result(work, ranks):
+    before = tree_digest(work / "pivs")
+    res = run_cli(["pivs", "dem", "--cells", "grid:2,2", "--out", "pivs"], cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "grid:2,2")
+    assert_unchanged(work / "pivs", before)
+    assert_no_leftovers(work / "pivs")
+
+
+def test_pivs_missing_snapshots(work):
+    res = run_cli(["pivs", "nowhere", "--out", "p"], cwd=work)
+    assert_clean_error(res, 2, "nowhere")
+    assert not (work / "p").exists()
+
+
+def test_pivs_out_is_the_snapshot_directory(work):
+    before = tree_digest(work / "dem")
+    res = run_cli(["pivs", "dem", "--out", "dem"], cwd=work)
+    assert_clean_error(res, 2, "--out dem", "holds the input")
+    assert_unchanged(work / "dem", before)
+
+
+# ------------------------------------------------------------------------------ dic
+def test_dic_analyse_of_a_coarse_synthesized_set(work):
+    """``dic synthesize --spacing 100`` then ``dic analyse``: no crash in the figures."""
+    assert_success(run_cli(["dic", "synthesize", "coarse", "--spacing", "100"], cwd=work))
+    res = run_cli(["dic", "analyse", "coarse", "--out", "coarse_analysis", "--no-xdmf"], cwd=work)
+    assert_success(res)
+    assert (work / "coarse_analysis" / "dic.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_dic_analyse_bad_option_leaves_the_previous_analysis(work, ranks):
+    before = tree_digest(work / "analysis")
+    res = run_cli(["dic", "analyse", "data", "--out", "analysis", "--voxel-size", "20"],
+                  cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "implausibly large")
+    assert_unchanged(work / "analysis", before)
+    assert_no_leftovers(work / "analysis")
+
+
+def test_dic_analyse_of_a_shorter_set_leaves_no_mix(work):
+    assert_success(run_cli(["dic", "synthesize", "short", *DIC, "--band-stages", "3"], cwd=work))
+    stages = len(json.loads((work / "short" / "truth.json").read_text())["files"])
+    old = len(list((work / "analysis").glob("elements_stage_*.csv")))
+    assert stages < old
+    assert_success(run_cli(["dic", "analyse", "short", "--out", "analysis", "--no-xdmf"], cwd=work))
+    assert sorted(p.name for p in (work / "analysis").glob("elements_stage_*.csv")) == sorted(
+        f"elements_stage_{k}.csv" for k in range(1, stages + 1))
+    assert_no_leftovers(work / "analysis")
+
+
+def test_dic_analyse_failure_leaves_no_calibration_for_the_provider(work):
+    (work / "broken").mkdir()
+    for p in (work / "data").iterdir():
+        if p.name != "stage_03.tsv":
+            shutil.copy(p, work / "broken" / p.name)
+    res = run_cli(["dic", "analyse", "broken", "--out", "fresh"], cwd=work, ranks=2)
+    assert_clean_error(res, 2, "broken", "stage 3 is missing")
+    assert not (work / "fresh").exists()
+    assert_no_leftovers(work / "fresh")
+
+
+def test_dic_analyse_out_is_the_data_set(work):
+    before = tree_digest(work / "data")
+    res = run_cli(["dic", "analyse", "data", "--out", "data"], cwd=work)
+    assert_clean_error(res, 2, "--out data", "holds the input")
+    assert_unchanged(work / "data", before)
+
+
+def test_dic_analyse_missing_data_set(work):
+    res = run_cli(["dic", "analyse", "nowhere", "--out", "a"], cwd=work)
+    assert_clean_error(res, 2, "nowhere")
+    assert not (work / "a").exists()
+
+
+def test_dic_synthesize_refuses_a_data_set_without_force(work):
+    before = tree_digest(work / "data")
+    res = run_cli(["dic", "synthesize", "data", *DIC, "--seed", "5"], cwd=work)
+    assert_clean_error(res, 2, "data", "--force")
+    assert_unchanged(work / "data", before)
+
+
+def test_dic_synthesize_bad_beta_curve(work):
+    res = run_cli(["dic", "synthesize", "new", "--beta-curve", "0:0.1,x"], cwd=work)
+    assert_clean_error(res, 2, "--beta-curve")
+    assert not (work / "new").exists()
+
+
+# ------------------------------------------------------------------------------ demos
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_demo_dem_bad_option(work, ranks):
+    res = run_cli(["demo", "dem-multiscale", "--out", "demo", "--elastic-fraction", "2"],
+                  cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "elastic_fraction")
+    assert not (work / "demo").exists()
+
+
+def test_demo_experiment_missing_data(work):
+    res = run_cli(["demo", "experiment-multiscale", "--out", "demo", "--data", "nowhere"],
+                  cwd=work, ranks=2)
+    assert_clean_error(res, 2, "nowhere")
+    assert not (work / "demo").exists()
+    assert_no_leftovers(work / "demo")
+
+
+def test_demo_experiment_out_is_its_data_set(work):
+    before = tree_digest(work / "data")
+    res = run_cli(["demo", "experiment-multiscale", "--out", "data", "--data", "data"], cwd=work)
+    assert_clean_error(res, 2, "--out data", "holds the input")
+    assert_unchanged(work / "data", before)
