@@ -43,8 +43,11 @@ def test_cli_writes_run_json_and_snapshots(cli_run, capsys):
     assert last.wall_forces is not None and last.num_contacts > 0
 
 
-def test_cli_refuses_to_overwrite(cli_run):
-    assert main(["dem", "triaxial", *ARGS, "--out", str(cli_run)]) == 1
+def test_cli_refuses_a_run_with_other_settings(cli_run, capsys):
+    before = {p.name: p.read_bytes() for p in cli_run.iterdir()}
+    assert main(["dem", "triaxial", *ARGS, "--seed", "4", "--out", str(cli_run)]) == 2
+    assert "--overwrite replaces it" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in cli_run.iterdir()} == before
 
 
 @pytest.mark.parametrize("phase", ["compaction", "shear"])
@@ -81,3 +84,4 @@ def test_bad_input_is_reported(tmp_path, capsys):
     assert main(["dem", "triaxial", "--restart", "--out", str(tmp_path / "none"),
                  "--no-progress"]) == 2
     assert "no such file" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "none").exists()
