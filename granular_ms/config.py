@@ -139,9 +139,9 @@ def from_dict(data: dict[str, Any], source: str = "<dict>") -> RunConfig:
     """Validate a parsed configuration; every error names ``source``, the table and the key."""
     from granular_ms.continuum.triaxial import Loading, Material, SolverOptions
 
-    unknown = [t for t in data if t not in TABLES]
+    unknown = sorted(t for t in data if t not in TABLES)
     if unknown:
-        raise ConfigError(f"{source}: unknown table [{unknown[0]}]; allowed: {', '.join(TABLES)}")
+        raise ConfigError(f"{source}: unknown table(s) {unknown}; allowed: {', '.join(TABLES)}")
     for required in ("mesh", "material", "loading", "provider"):
         if required not in data:
             raise ConfigError(f"{source}: missing table [{required}]")

@@ -259,6 +259,19 @@ def markdown() -> str:
             "shearing whose inertial number exceeds 1e-2 or whose unbalanced-force ratio exceeds",
             "0.05 is flagged in run.json (`quasi_static: false`) and warned about.", ""]
     out += _rows(DEM_TRIAXIAL) + [""]
+    out += ["## Command-line options", "",
+            "The options of every command are checked when they are parsed, with the ranges above",
+            "where an option sets a configuration key (`dem triaxial --particles` is `n_particles`,",
+            "`--inertial-number` is `inertial_number`, ...); a bad value is argparse's one-line usage",
+            "error, exit status 2, e.g.", "",
+            "    granular-ms dem triaxial: error: argument --particles: n_particles = 3: must be >= 64: 4 spheres per side, 2 x 2 x 2 per octant",
+            "",
+            "`dem triaxial` also refuses a run whose estimated memory exceeds the available memory or",
+            "whose estimated time exceeds 30 days (`--no-size-check` skips that), and writes",
+            "`checkpoint.npz` at every snapshot, every 50 blocks of consolidation and, whatever the",
+            "steps, after `--checkpoint-every` seconds of wall time (default 300) at the next block end.",
+            "A checkpoint, snapshot or PIV file that is damaged, edited or holds NaN is refused with",
+            "its name and the field; a NaN state is never restarted.", ""]
     return "\n".join(out)
 
 

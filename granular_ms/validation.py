@@ -113,7 +113,8 @@ class Integer(Real):
         return int(value)
 
     def describe(self) -> str:
-        return "integer" + "".join(f", {op} {b:g}" for op, b in self._bounds())
+        parts = [f"{op} {b:g}" for op, b in self._bounds()]
+        return "integer" + (", " + " and ".join(parts) if parts else "")
 
 
 @dataclass(frozen=True)
@@ -290,9 +291,9 @@ def check_table(table: Any, keys: Sequence[Key], source: str, section: str,
     if not isinstance(table, Mapping):
         raise error(f"{source}: [{section}] must be a table, not {_type_name(table)}")
     known = {k.name: k for k in keys}
-    unknown = [k for k in table if k not in known]
+    unknown = sorted(k for k in table if k not in known)
     if unknown:
-        raise error(f"{where(source, section, unknown[0])}: unknown key; allowed: "
+        raise error(f"{where(source, section)} unknown key(s) {unknown}; allowed: "
                     f"{', '.join(sorted(known))}")
     out = {}
     for key in keys:

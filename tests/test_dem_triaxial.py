@@ -80,7 +80,7 @@ def test_bad_input_is_reported(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:  # argparse's usage error
         main(["dem", "triaxial", "--particles", "1", "--out", str(tmp_path / "x"), "--no-progress"])
     assert exc.value.code == 2
-    assert "argument --particles: 1: must be >= 64" in capsys.readouterr().err
+    assert "argument --particles: n_particles = 1: must be >= 64" in capsys.readouterr().err
     assert main(["dem", "triaxial", "--restart", "--out", str(tmp_path / "none"),
                  "--no-progress"]) == 2
     assert "no such file" in capsys.readouterr().err

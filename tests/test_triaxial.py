@@ -163,7 +163,7 @@ def test_config_run_writes_curves_summary_and_fields(shared_tmp):
 
 def test_bad_configuration_names_the_field():
     mesh = {"kind": "cylinder", "diameter": D, "height": H, "size": 0.004}
-    with pytest.raises(config.ConfigError, match=r"\[loading\] confinig: unknown key"):
+    with pytest.raises(config.ConfigError, match=r"\[loading\] unknown key\(s\) \['confinig'\]"):
         config.from_dict({"mesh": mesh, "material": {"shear_modulus": G}, "provider": {"name": "constant"},
                           "loading": {"confinig": 1.0, "axial_strain": 0.1, "steps": 2}})
     with pytest.raises(config.ConfigError, match=r"\[material\] shear_modulus = -1.0: must be > 0 \(Pa\)"):

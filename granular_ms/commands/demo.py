@@ -52,7 +52,7 @@ def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None
                    help=f"DEM shearing rate as an inertial number (default {d.inertial_number:g})")
     p.add_argument("--block-steps", type=T.of(DEM, "block_steps"), default=d.block_steps,
                    help=f"DEM steps per compiled block (default {d.block_steps})")
-    p.add_argument("--elastic-fraction", type=T.open_fraction, default=d.elastic_fraction,
+    p.add_argument("--elastic-fraction", type=T.checked(Real(gt=0.0, lt=1.0), key="elastic_fraction"), default=d.elastic_fraction,
                    help="linear part for K, G: the stages before q exceeds this fraction of the "
                    f"peak (default {d.elastic_fraction})")
     p.add_argument("--elastic-range", choices=("hold", "raw"), default=d.elastic_range,

@@ -28,16 +28,21 @@ def _integer(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
-def checked(kind, name: str | None = None):
-    """An argparse type parsing a number (an integer for :class:`Integer`) checked by ``kind``."""
+def checked(kind, name: str | None = None, key: str | None = None):
+    """An argparse type parsing a number (an integer for :class:`Integer`) checked by ``kind``.
+
+    With ``key`` (the configuration key the option sets) the message reads
+    ``"argument --opt: key = value: reason"``, otherwise ``"argument --opt: value: reason"``.
+    """
     parse = _integer if isinstance(kind, Integer) else _number
+    shown = (lambda text: f"{key} = {text}") if key else (lambda text: text)
 
     def convert(text: str):
         value = parse(text)
         try:
             return kind.check(value)
         except Invalid as exc:
-            raise argparse.ArgumentTypeError(f"{text}: {exc}") from None
+            raise argparse.ArgumentTypeError(f"{shown(text)}: {exc}") from None
 
     convert.__name__ = name or ("integer" if isinstance(kind, Integer) else "number")
     return convert
@@ -46,7 +51,7 @@ def checked(kind, name: str | None = None):
 def of(keys, name: str):
     """The argparse type of the configuration key ``name`` in the list ``keys``."""
     key = next(k for k in keys if k.name == name)
-    return checked(key.kind, name)
+    return checked(key.kind, name, key=name)
 
 
 #: A finite number > 0.

@@ -31,8 +31,9 @@ from granular_ms import config_keys, tensors
 from granular_ms.continuum import compat, drucker_prager, linear_solver
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
-from granular_ms.errors import ComputationError, InputError
-from granular_ms.providers.base import PIVField, PointQuery, ProviderError, answer_problem
+from granular_ms.errors import ComputationError, GranularMSError, InputError
+from granular_ms.providers.base import (PIVField, PointQuery, ProviderError, answer_problem,
+                                       provider_label, renamed)
 from granular_ms.validation import check_fields
 
 logger = logging.getLogger(__name__)
@@ -343,7 +344,10 @@ class TriaxialSolver:
                           self.global_gamma, stage, self._bounds)
 
     def update_pivs(self, stage: int) -> None:
-        mu, beta = self.field(self.query(stage))
+        try:
+            mu, beta = self.field(self.query(stage))
+        except GranularMSError as exc:  # the provider's data: say which provider
+            raise renamed(exc, provider_label(self.field)) from None
         mu, beta = np.asarray(mu, float), np.asarray(beta, float)
         if mu.shape != (self.points.n,) or beta.shape != (self.points.n,):
             raise ValueError(f"PIV field {type(self.field).__name__} returned shapes {mu.shape}, {beta.shape}; "

@@ -107,7 +107,7 @@ def _engine_state(npz, where: str) -> dict:
         if not np.can_cast(a.dtype, np.dtype(dtype), casting="same_kind") or a.dtype.kind not in "iuf":
             raise CheckpointError(f"{where}: field 'engine/{name}' has dtype {a.dtype}, expected {np.dtype(dtype)}")
         state[name] = finite(np.asarray(a, dtype=dtype), where, f"engine/{name}", CheckpointError)
-    n, m = len(state["pos"]), len(state["pair_i"])
+    n, m = len(state["ids"]), len(state["pair_i"])  # the particle ids and the pair list count
     for name, shape in SHAPES.items():
         want = tuple(n if d == "n" else m if d == "m" else d for d in shape)
         if state[name].shape != want:

@@ -65,6 +65,16 @@ class ProviderError(InputError):
     ill-posed return map); the message names the provider."""
 
 
+def renamed(exc: Exception, label: str) -> Exception:
+    """``exc`` of the same class with ``label`` in front of its message (once)."""
+    if str(exc).startswith(label):
+        return exc
+    try:
+        return type(exc)(f"{label}: {exc}")
+    except TypeError:  # an exception class with another constructor
+        return InputError(f"{label}: {exc}")
+
+
 def provider_label(field: PIVField) -> str:
     """``"provider 'dem' (dem runs/dem)"``: the registered name and the source, if known."""
     name = getattr(field, "_provider_name", None)

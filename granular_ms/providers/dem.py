@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from granular_ms.errors import ComputationError
+from granular_ms.errors import ComputationError, InputError
 from granular_ms.providers.cells_field import CellPIVField, field_from_snapshots
 
 log = logging.getLogger(__name__)
@@ -75,11 +75,15 @@ def _on_rank_zero(fn) -> None:
     if comm.rank == 0:
         try:
             fn()
+        except InputError as exc:  # bad input stays bad input (exit 2) on every rank
+            error = (True, str(exc))
         except Exception as exc:  # re-raised on every rank
-            error = f"{type(exc).__name__}: {exc}"
+            error = (False, f"{type(exc).__name__}: {exc}")
     error = comm.bcast(error, root=0)
     if error is not None:
-        raise ComputationError(f"provider 'dem': the DEM run failed on rank 0: {error}")
+        if error[0]:
+            raise InputError(f"provider 'dem': {error[1]}")
+        raise ComputationError(f"provider 'dem': the DEM run failed on rank 0: {error[1]}")
 
 
 def dem_field(run: str, triaxial: dict | None = None, cells: str = "octants",

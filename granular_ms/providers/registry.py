@@ -11,7 +11,8 @@ import logging
 from importlib.metadata import entry_points
 from typing import Any, Callable
 
-from granular_ms.providers.base import PIVField
+from granular_ms.errors import GranularMSError
+from granular_ms.providers.base import PIVField, renamed
 
 logger = logging.getLogger(__name__)
 
@@ -96,6 +97,10 @@ def create(name: str, **options: Any) -> PIVField:
         field = _FACTORIES[name](**options)
     except TypeError as exc:
         raise ValueError(f"provider {name!r}: bad options {sorted(options)}: {exc}") from None
+    except GranularMSError as exc:  # e.g. a PIV history of the provider's data: say whose
+        if f"provider {name!r}" in str(exc):
+            raise
+        raise renamed(exc, f"provider {name!r}") from None
     _name(field, name)
     return field
 
