@@ -1,0 +1,46 @@
+"""A checkpoint that cannot be written (a full disk, a file-size limit) is reported with the
+system's reason, naming the file, and the previous checkpoint is kept.
+
+The failure is real: the write runs in a subprocess whose file-size limit (RLIMIT_FSIZE) is
+below the checkpoint's size, so the kernel refuses the write with EFBIG, as it refuses one
+with ENOSPC on a full disk; both used to come out as numpy's "seek of closed file".
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+SCRIPT = textwrap.dedent("""
+    import os, resource, signal, sys
+    from granular_ms.dem.checkpoint import CheckpointWriteError, save_checkpoint
+    from granular_ms.dem.triaxial import TriaxialConfig, TriaxialRun
+
+    path = sys.argv[1]
+    run = TriaxialRun(TriaxialConfig(n_particles=100, block_steps=100), None)
+    run.run(stop_after_steps=100)
+    save_checkpoint(path, run.engine, run._info())
+    good = open(path, "rb").read()
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead
+    resource.setrlimit(resource.RLIMIT_FSIZE, (len(good) // 2, resource.RLIM_INFINITY))
+    run.engine.run(100)
+    try:
+        save_checkpoint(path, run.engine, run._info())
+    except CheckpointWriteError as exc:
+        print("ERROR", exc)
+    print("KEPT", open(path, "rb").read() == good)
+    print("FILES", sorted(os.listdir(os.path.dirname(path))))
+""")
+
+
+def test_a_failed_checkpoint_write_names_the_reason_and_keeps_the_previous(tmp_path):
+    path = tmp_path / "checkpoint.npz"
+    done = subprocess.run([sys.executable, "-c", SCRIPT, str(path)], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = dict(line.split(" ", 1) for line in done.stdout.splitlines() if " " in line)
+    assert lines["ERROR"].startswith(f"checkpoint {path}: could not be written: File too large")
+    assert "seek of closed file" not in done.stdout
+    assert lines["KEPT"] == "True"
+    assert lines["FILES"] == "['checkpoint.npz']"  # no temporary file left
