@@ -1,4 +1,5 @@
-"""Opening the versioned ``.npz`` files of granular-ms (checkpoints, PIV histories, snapshots).
+"""Opening and writing the versioned ``.npz`` files of granular-ms (checkpoints, PIV histories,
+snapshots).
 
 A ``.npz`` is a zip archive of ``.npy`` members, read lazily: a truncated or edited file may
 open and fail only when a member is read, with ``zipfile.BadZipFile``, ``zlib.error``,
@@ -99,4 +100,41 @@ def finite(array: np.ndarray, where: str, key: str, error: type[Exception]) -> n
     return array
 
 
-__all__ = ["CheckedNpz", "finite", "open_npz"]
+class _Recording:
+    """A file that keeps the first OSError of a write and lets the rest of the writes pass, so
+    that numpy's zip writer finishes instead of failing again in its destructor ("seek of closed
+    file"), and the system's reason is reported once."""
+
+    def __init__(self, fh):
+        self.fh, self.error = fh, None
+
+    def _guard(self, call, fallback):
+        if self.error is None:
+            try:
+                return call()
+            except OSError as exc:
+                self.error = exc
+        return fallback()
+
+    def write(self, data):
+        return self._guard(lambda: self.fh.write(data), lambda: len(data))
+
+    def flush(self):
+        return self._guard(self.fh.flush, lambda: None)
+
+    def seek(self, *args):
+        return self._guard(lambda: self.fh.seek(*args), lambda: 0)
+
+    def __getattr__(self, name):
+        return getattr(self.fh, name)
+
+
+def save_npz(fh, data: dict) -> None:
+    """``np.savez(fh, **data)``; a failed write raises its OSError once, cleanly."""
+    recording = _Recording(fh)
+    np.savez(recording, **data)
+    if recording.error is not None:
+        raise recording.error
+
+
+__all__ = ["CheckedNpz", "finite", "open_npz", "save_npz"]

@@ -35,7 +35,7 @@ import numpy as np
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
 from granular_ms.errors import InputError
-from granular_ms.npzformat import open_npz
+from granular_ms.npzformat import open_npz, save_npz
 
 log = logging.getLogger(__name__)
 
@@ -339,7 +339,7 @@ def save_histories(path: str | os.PathLike, histories: Mapping[str, PivHistory])
             if f.name == "region":
                 continue
             data[f"r{i}_{f.name}"] = np.array(json.dumps(value)) if f.name == "meta" else value
-    return atomic_write(path, lambda fh: np.savez(fh, **data))
+    return atomic_write(path, lambda fh: save_npz(fh, data))
 
 
 def load_histories(path: str | os.PathLike) -> dict[str, PivHistory]:

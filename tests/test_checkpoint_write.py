@@ -41,6 +41,7 @@ def test_a_failed_checkpoint_write_names_the_reason_and_keeps_the_previous(tmp_p
     assert done.returncode == 0, done.stderr[-3000:]
     lines = dict(line.split(" ", 1) for line in done.stdout.splitlines() if " " in line)
     assert lines["ERROR"].startswith(f"checkpoint {path}: could not be written: File too large")
-    assert "seek of closed file" not in done.stdout
+    assert "seek of closed file" not in done.stdout + done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
     assert lines["KEPT"] == "True"
     assert lines["FILES"] == "['checkpoint.npz']"  # no temporary file left

@@ -24,7 +24,7 @@ import numpy as np
 from granular_ms.atomic import atomic_write
 from granular_ms.dem.engine import STATE_ARRAYS, Engine
 from granular_ms.errors import ComputationError, InputError
-from granular_ms.npzformat import finite, open_npz
+from granular_ms.npzformat import finite, open_npz, save_npz
 
 FORMAT = "granular-ms-dem-checkpoint"
 FORMAT_VERSION = 1
@@ -75,7 +75,7 @@ def save_checkpoint(path: str | os.PathLike, engine: Engine, info: dict,
     data["format_version"] = np.array(FORMAT_VERSION)
     data["info"] = np.array(json.dumps(payload))
     try:
-        return atomic_write(path, lambda fh: np.savez(fh, **data))
+        return atomic_write(path, lambda fh: save_npz(fh, data))
     except (OSError, ValueError) as exc:
         cause = _os_error(exc)
         if cause is None:

@@ -54,7 +54,7 @@ import numpy as np
 
 from granular_ms.atomic import atomic_write
 from granular_ms.errors import InputError
-from granular_ms.npzformat import open_npz
+from granular_ms.npzformat import open_npz, save_npz
 
 log = logging.getLogger(__name__)
 
@@ -324,7 +324,7 @@ def save_snapshot(path: str | os.PathLike, snap: Snapshot, *, validate: bool = T
     )
     if snap.wall_forces is not None:
         data["wall_forces"] = snap.wall_forces
-    atomic_write(path, lambda fh: np.savez(fh, **data))
+    atomic_write(path, lambda fh: save_npz(fh, data))
     return path
 
 
