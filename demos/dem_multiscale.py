@@ -18,8 +18,7 @@ the continuum (seconds). ``granular-ms demo dem-multiscale`` is the same job.
 
 import argparse
 
-from granular_ms.commands.demo import add_dem_arguments, dem_config, report_dem
-from granular_ms.workflows import dem_multiscale
+from granular_ms.commands.demo import add_dem_arguments, dem_demo, report_dem
 
 #: The reduced case of the test: 300 spheres to 0.02 axial strain, faster shearing.
 REDUCED = {"particles": 300, "axial_strain": 0.02, "inertial_number": 5e-3, "block_steps": 500}
@@ -38,7 +37,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.reduced:
         vars(args).update(REDUCED)
-    summary = dem_multiscale.run(args.out, dem_config(args))
+    summary = dem_demo(args)
     if MPI.COMM_WORLD.rank == 0:
         report_dem(summary, args.out)
     return summary
@@ -46,7 +45,11 @@ def main(argv=None) -> dict:
 
 if __name__ == "__main__":
     import logging
+    import sys
+
+    from granular_ms.cli import guarded
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
-    main()
+    # errors as the command line reports them: one line, every rank ending
+    sys.exit(guarded("demo dem-multiscale", lambda: main() and 0))

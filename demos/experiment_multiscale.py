@@ -17,8 +17,7 @@ with the experiment's.
 
 import argparse
 
-from granular_ms.commands.demo import add_experiment_arguments, experiment_config, report_experiment
-from granular_ms.workflows import experiment_multiscale
+from granular_ms.commands.demo import add_experiment_arguments, experiment_demo, report_experiment
 
 #: The reduced case of the test: a coarse mesh, one load step per DIC stage.
 REDUCED = {"mesh_size": 0.004, "steps_per_stage": 1}
@@ -35,7 +34,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.reduced:
         vars(args).update(REDUCED)
-    summary = experiment_multiscale.run(args.out, experiment_config(args))
+    summary = experiment_demo(args)
     if MPI.COMM_WORLD.rank == 0:
         report_experiment(summary, args.out)
     return summary
@@ -43,7 +42,11 @@ def main(argv=None) -> dict:
 
 if __name__ == "__main__":
     import logging
+    import sys
+
+    from granular_ms.cli import guarded
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
-    main()
+    # errors as the command line reports them: one line, every rank ending
+    sys.exit(guarded("demo experiment-multiscale", lambda: main() and 0))

@@ -64,14 +64,13 @@ def _parse(parser: argparse.ArgumentParser, argv, comm) -> argparse.Namespace:
         return parser.parse_args(argv)
 
 
-def _report(exc: BaseException, args) -> tuple[int, callable]:
+def _report(exc: BaseException, name: str, verbose: bool) -> tuple[int, callable]:
     """Exit code and a function printing the message for ``exc``."""
-    name = " ".join(filter(None, [args.command, getattr(args, f"{args.command}_command", None)]))
     log = logging.getLogger("granular_ms")
 
     def line(text):
         def show():
-            if args.verbose:
+            if verbose:
                 log.error("traceback", exc_info=(type(exc), exc, exc.__traceback__))
             print(f"granular-ms {name}: {text}", file=sys.stderr, flush=True)
         return show
@@ -129,17 +128,29 @@ def main(argv: list[str] | None = None) -> int:
         if comm is None or comm.rank == 0:
             parser.print_help()
         return 2
-    from granular_ms import interrupts
-    from granular_ms.workflows.parallel import PeerFailure
+    name = " ".join(filter(None, [args.command, getattr(args, f"{args.command}_command", None)]))
+    return guarded(name, lambda: args.func(args), verbose=args.verbose, comm=comm)
 
+
+def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
+    """Run ``fn()`` as the command ``name`` and return its exit status, reporting a failure
+    as the command line does (one line, once, every rank ending; see the module docstring).
+    ``comm``: the MPI world when several ranks run (default: found from the environment)."""
+    from granular_ms import interrupts
+    from granular_ms.workflows.parallel import PeerFailure, side_comm
+
+    if comm is False:
+        comm = _mpi_world()
+        if comm is not None:
+            side_comm(comm)
     code, show, agreement = 0, None, None
     try:
         with interrupts.installed():
-            code = int(args.func(args) or 0)
+            code = int(fn() or 0)
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
     except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
-        code, show = _report(exc, args)
+        code, show = _report(exc, name, verbose)
         agreement = getattr(exc, "granular_ms_agreement", None)
         if isinstance(exc, PeerFailure):
             show = None  # the rank that failed reports it

@@ -25,7 +25,10 @@ def _from_table(config: RunConfig, table: str, build):
     except GranularMSError:
         raise
     except (ValueError, KeyError, TypeError, OSError, RuntimeError) as exc:
-        text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        if isinstance(exc, OSError) and exc.filename:
+            text = f"{exc.filename}: {exc.strerror}"
+        else:
+            text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         raise ConfigError(f"{config.source}: [{table}] {text}") from exc
 
 

@@ -66,11 +66,11 @@ def _config(work: Path, name: str, **kw) -> Path:
 
 # ------------------------------------------------------------------------------ --out
 OUT_CASES = {
-    "under /proc": ("/proc/granular-ms-out", "cannot write in /proc"),
-    "an existing file": ("small.toml", "exists and is not a directory"),
-    "below a file": ("small.toml/sub", "is not a directory"),
-    "the current directory": (".", "is the current directory"),
-    "the root directory": ("/", "root directory"),
+    "under-proc": ("/proc/granular-ms-out", "cannot write in /proc"),
+    "an-existing-file": ("small.toml", "exists and is not a directory"),
+    "below-a-file": ("small.toml/sub", "is not a directory"),
+    "the-current-directory": (".", "is the current directory"),
+    "the-root-directory": ("/", "root directory"),
 }
 
 
@@ -123,16 +123,16 @@ def test_dic_synthesize_out_is_a_file(work):
 # ------------------------------------------------------------------------------ configuration files
 CONFIG_CASES = {
     "missing": (None, "no such configuration file"),
-    "a directory": ("dir", "is a directory"),
-    "not UTF-8": (b"[mesh]\nkind = \"cyl\xe9nder\"\n", "not UTF-8"),
-    "not TOML": ("[mesh\nkind = 1\n", "not valid TOML"),
-    "unknown table": ("small+[extra]\na = 1\n", "unknown table(s) ['extra']"),
-    "unknown key": ("small:steps = 3:steps = 3\nsweeps = 2", "unknown key(s) ['sweeps']"),
-    "unknown mesh kind": ('small:kind = "cylinder":kind = "sphere"', "[mesh]"),
-    "unknown provider": ('small:name = "constant":name = "oracle"', "[provider] unknown provider 'oracle'"),
-    "text for a number": ("small:mu = 1.2:mu = \"1,2\"", "[provider]"),
-    "missing table file": ('small:name = "constant"\nmu = 1.2\nbeta = 0.2:name = "table"\nfile = "nope.csv"',
-                           "[provider]"),
+    "a-directory": ("dir", "is a directory"),
+    "not-utf-8": (b"[mesh]\nkind = \"cyl\xe9nder\"\n", "not UTF-8"),
+    "not-toml": ("[mesh\nkind = 1\n", "not valid TOML"),
+    "unknown-table": ("small+[extra]\na = 1\n", "unknown table(s) ['extra']"),
+    "unknown-key": ("small:steps = 3:steps = 3\nsweeps = 2", "unknown key(s) ['sweeps']"),
+    "unknown-mesh-kind": ('small:kind = "cylinder":kind = "sphere"', "[mesh]"),
+    "unknown-provider": ('small:name = "constant":name = "oracle"', "[provider] unknown provider 'oracle'"),
+    "text-for-a-number": ("small:mu = 1.2:mu = \"1,2\"", "[provider]"),
+    "missing-table-file": ('small:name = "constant"\nmu = 1.2\nbeta = 0.2:name = "table"\nfile = "nope.csv"',
+                           "[provider] nope.csv: No such file or directory"),
 }
 
 
@@ -168,7 +168,7 @@ def test_triaxial_bad_configuration_into_a_good_result(work, case):
 
 
 def test_triaxial_bad_configuration_on_two_ranks_is_reported_once(work):
-    _write_case(work, CONFIG_CASES["unknown key"][0])
+    _write_case(work, CONFIG_CASES["unknown-key"][0])
     res = run_cli(["triaxial", "case.toml", "--out", "triaxial"], cwd=work, ranks=2)
     assert_clean_error(res, 2, "case.toml", "sweeps")
 

@@ -104,7 +104,8 @@ def _checked(make, args):
         raise InputError(str(exc)) from None
 
 
-def run_dem(args) -> int:
+def dem_demo(args) -> dict:
+    """The DEM demo into ``args.out``, written as a unit; returns its summary."""
     from mpi4py import MPI
 
     from granular_ms.staging import staged
@@ -114,8 +115,14 @@ def run_dem(args) -> int:
     cfg = _checked(dem_config, args)
     # the DEM run in OUT/dem is a cache: the new result starts from it
     with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
-        summary = dem_multiscale.run(stage, cfg, comm)
-    if comm.rank == 0:
+        return dem_multiscale.run(stage, cfg, comm)
+
+
+def run_dem(args) -> int:
+    from mpi4py import MPI
+
+    summary = dem_demo(args)
+    if MPI.COMM_WORLD.rank == 0:
         report_dem(summary, args.out)
     return 0
 
@@ -168,7 +175,8 @@ def report_experiment(summary: dict, out) -> None:
           f"{summary['ranks']} rank(s))")
 
 
-def run_experiment(args) -> int:
+def experiment_demo(args) -> dict:
+    """The experiment demo into ``args.out``, written as a unit; returns its summary."""
     from mpi4py import MPI
 
     from granular_ms.staging import staged
@@ -183,7 +191,14 @@ def run_experiment(args) -> int:
         summary = experiment_multiscale.run(stage, cfg, comm)
         if cfg.data is None:
             summary = _data_moved(summary, stage, args.out, comm)
-    if comm.rank == 0:
+    return summary
+
+
+def run_experiment(args) -> int:
+    from mpi4py import MPI
+
+    summary = experiment_demo(args)
+    if MPI.COMM_WORLD.rank == 0:
         report_experiment(summary, args.out)
     return 0
 
