@@ -109,6 +109,10 @@ def _finish(comm, code: int, show, agreement) -> int:
         comm.Abort(code or 1)
     if show is not None and agreement.reporter == comm.rank:
         show()
+    if agreement.code != 0:
+        # mpirun ends the job as soon as one rank exits with an error: leave together, once
+        # the message is out (same kind of operation as the agreements, so they cannot mix)
+        parallel.agree(parallel.side_comm(comm), 0, False, parallel.FAILURE_WAIT)
     return agreement.code
 
 

@@ -27,7 +27,7 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from granular_ms.errors import InputError
+from granular_ms.errors import ComputationError, InputError
 from granular_ms.workflows import parallel
 
 log = logging.getLogger(__name__)
@@ -202,6 +202,11 @@ class Stage:
             shutil.rmtree(partial, ignore_errors=True)
 
 
+def _describe(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc}"
+
+
 def _exit_code(exc: BaseException) -> int:
     if isinstance(exc, KeyboardInterrupt):
         return 130
@@ -248,8 +253,14 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
     if error is not None:
         raise InputError(error)
     try:
-        yield Path(path)
+        try:
+            yield Path(path)
+        except OSError as exc:
+            # the system failed while the result was written (a full disk, say): name --out
+            raise ComputationError(f"{option} {out}: {_describe(exc)}; the previous result, if "
+                                   "any, is kept") from exc
     except BaseException as exc:
+        agreement = None
         if side is not None:
             has_message = not isinstance(exc, parallel.PeerFailure)
             agreement = parallel.agree(side, _exit_code(exc), has_message, parallel.FAILURE_WAIT)
@@ -257,6 +268,9 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
                 _mark(exc, agreement)
         if root:
             stage.discard(keep_partial)
+        elif agreement is None:
+            # rank 0 waits in a collective and the job is about to be ended: clear up for it
+            shutil.rmtree(path, ignore_errors=True)
         raise
     if side is not None:
         agreement = parallel.agree(side, 0, False, None)

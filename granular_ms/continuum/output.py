@@ -6,6 +6,7 @@ XDMF file as cell means (DG0), the displacement as a P1 field.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 from pathlib import Path
@@ -16,6 +17,7 @@ import dolfinx
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
 from granular_ms.continuum import compat
+from granular_ms.errors import ComputationError
 
 
 def write_curves(path: str | Path, records, comm) -> None:
@@ -49,13 +51,18 @@ def _jsonable(x):
 
 
 class FieldWriter:
-    """Time series of u, σ, ε_s, γ, μ, β in one XDMF file; use as a context manager."""
+    """Time series of u, σ, ε_s, γ, μ, β in one XDMF file; use as a context manager.
+
+    A failure of the HDF5 layer (e.g. a full disk) is raised as a
+    :class:`~granular_ms.errors.ComputationError` naming the file.
+    """
 
     def __init__(self, path: str | Path, mesh):
         self.mesh = mesh
         self.path = str(path)
-        self.xdmf = dolfinx.io.XDMFFile(mesh.comm, self.path, "w")
-        self.xdmf.write_mesh(mesh)
+        with self._io("create"):
+            self.xdmf = dolfinx.io.XDMFFile(mesh.comm, self.path, "w")
+            self.xdmf.write_mesh(mesh)
         self.u1 = dolfinx.fem.Function(compat.vector_space(mesh, 1), name="u")
         scalar = compat.function_space(mesh, "DG", 0)
         self.sigma = dolfinx.fem.Function(compat.function_space(mesh, "DG", 0, (3, 3)), name="stress")
@@ -70,19 +77,34 @@ class FieldWriter:
         for name, values in per_point.items():
             self._set(self.scalars[name], pts.cell_means(values[:, None]))
         t = float(step)
-        self.xdmf.write_function(self.u1, t)
-        self.xdmf.write_function(self.sigma, t)
-        for f in self.scalars.values():
-            self.xdmf.write_function(f, t)
+        with self._io("write"):
+            self.xdmf.write_function(self.u1, t)
+            self.xdmf.write_function(self.sigma, t)
+            for f in self.scalars.values():
+                self.xdmf.write_function(f, t)
 
     def _set(self, f, cell_values):
         compat.set_quadrature_values(f, cell_values[:, None, :])
 
+    @contextlib.contextmanager
+    def _io(self, what: str):
+        try:
+            yield
+        except RuntimeError as exc:  # dolfinx reports HDF5 failures as RuntimeError
+            raise ComputationError(f"{self.path}: cannot {what} the XDMF/HDF5 file: {exc}") from exc
+
     def close(self):
-        self.xdmf.close()
+        with self._io("close"):
+            self.xdmf.close()
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, kind, value, tb):
+        if kind is None:
+            self.close()
+            return
+        try:  # the error in flight says more than a failure to close after it
+            self.close()
+        except ComputationError:
+            pass
