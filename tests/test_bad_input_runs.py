@@ -16,6 +16,7 @@ import glob
 import json
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -435,3 +436,29 @@ def test_demo_experiment_out_is_its_data_set(work):
     res = run_cli(["demo", "experiment-multiscale", "--out", "data", "--data", "data"], cwd=work)
     assert_clean_error(res, 2, "--out data", "holds the input")
     assert_unchanged(work / "data", before)
+
+
+# ------------------------------------------------------------------------------ a full disk
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 300 kB file system (tmpfs) holding a good triaxial result; needs the right to mount."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("mounting a tmpfs needs root with CAP_SYS_ADMIN")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_triaxial_full_disk_leaves_the_previous_result(work, small_disk, ranks):
+    assert_success(run_cli(["triaxial", "small.toml", "--out", small_disk / "good"], cwd=work))
+    before = tree_digest(small_disk / "good")
+    _config(work, "long.toml", size=0.002, steps=40, axial_strain=0.03)  # outgrows the disk
+    res = run_cli(["triaxial", "long.toml", "--out", small_disk / "good"], cwd=work, ranks=ranks)
+    assert_clean_error(res, 1, str(small_disk))
+    assert_unchanged(small_disk / "good", before)
+    assert_no_leftovers(small_disk / "good")
