@@ -48,7 +48,7 @@ def _settings_of(directory: Path) -> dict | None:
         return None
     try:
         return load_checkpoint(directory / CHECKPOINT)[1].get("config")
-    except (InputError, ValueError, KeyError, OSError) as exc:
+    except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint: run anew, say why
         log.warning("%s: %s; it is not continued", directory / CHECKPOINT, exc)
         return None
 
