@@ -51,6 +51,10 @@ class ContactParameters:
     local_damping: float = 0.0
 
     def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is not None and (isinstance(value, bool) or not math.isfinite(value)):
+                raise ValueError(f"ContactParameters.{f.name} must be a finite number, found {value!r}")
         for name in ("kn", "kt"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ContactParameters.{name} must be > 0, found {getattr(self, name)}")

@@ -524,6 +524,7 @@ class TriaxialRun:
         arrays = {} if self.pos_ref is None else {"pos_ref": self.pos_ref}
         save_checkpoint(self.out / CHECKPOINT, self.engine, self._info(), arrays)
         self._checkpoint_time = time.monotonic()
+        log.debug("checkpoint at step %d (%s)", self.engine.step_count, self.phase)
 
     def _write_history(self) -> None:
         def write(fh):

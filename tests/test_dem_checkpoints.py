@@ -1,4 +1,5 @@
-"""A checkpoint that cannot be written (a full disk, a file-size limit) is reported with the
+"""DEM checkpoints: written on a time interval as well as a step interval, and a checkpoint that
+cannot be written (a full disk, a file-size limit) is reported with the
 system's reason, naming the file, and the previous checkpoint is kept.
 
 The failure is real: the write runs in a subprocess whose file-size limit (RLIMIT_FSIZE) is
@@ -45,3 +46,23 @@ def test_a_failed_checkpoint_write_names_the_reason_and_keeps_the_previous(tmp_p
     assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
     assert lines["KEPT"] == "True"
     assert lines["FILES"] == "['checkpoint.npz']"  # no temporary file left
+
+
+def _checkpoint_steps(stderr: str) -> list[int]:
+    return [int(line.split("checkpoint at step ")[1].split()[0]) for line in stderr.splitlines()
+            if "checkpoint at step " in line]
+
+
+def test_checkpoints_come_on_a_time_interval_too(tmp_path):
+    """With blocks of 100 steps, the step interval alone checkpoints every 50 blocks (5000
+    steps); a wall-time interval shorter than a block checkpoints at every block end."""
+    from cli_cases import run_cli
+
+    args = ["-v", "dem", "triaxial", "--particles", "120", "--block-steps", "100",
+            "--stop-after-steps", "1000", "--no-progress"]
+    timed = run_cli([*args, "--checkpoint-every", "1e-9", "--out", "timed"], cwd=tmp_path)
+    assert timed.code == 0, timed.describe()
+    assert _checkpoint_steps(timed.stderr) == list(range(100, 1001, 100)) + [1000]
+    stepped = run_cli([*args, "--out", "stepped"], cwd=tmp_path)
+    assert stepped.code == 0, stepped.describe()
+    assert _checkpoint_steps(stepped.stderr) == [1000]  # only the one at the stop
