@@ -30,3 +30,17 @@ def test_a_damped_slow_shearing_is_quasi_static(tmp_path):
     run = json.loads((tmp_path / "slow" / "run.json").read_text())
     assert run["quasi_static"] is True and "not quasi-static" not in res.stderr
     assert run["max_inertial_number"] <= run["quasi_static_limits"]["inertial_number"]
+
+
+def test_a_packing_below_the_stable_coordination_is_no_sample():
+    """The loose cloud the consolidation starts from has no contacts: it is refused; the
+    consolidated 120-sphere sample (coordination about 4 between spheres, more with the
+    walls) is not."""
+    from granular_ms.dem.triaxial import MIN_COORDINATION, TriaxialConfig, TriaxialRun, unstable_packing
+
+    run = TriaxialRun(TriaxialConfig(n_particles=120, axial_strain=0.0, block_steps=500), None)
+    run._setup()
+    assert "mean coordination of 0.00" in unstable_packing(run.engine)
+    run.run()
+    assert run.engine.coordination_number(with_walls=True) > MIN_COORDINATION
+    assert unstable_packing(run.engine) is None

@@ -163,6 +163,18 @@ HISTORY_COLUMNS = (
 PHASES = ("compaction", "friction", "shear", "done")
 
 
+def unstable_packing(engine: Engine) -> str | None:
+    """Why ``engine``'s packing is no sample to shear (mean coordination, wall contacts
+    included, below :data:`MIN_COORDINATION`), or None."""
+    coordination = engine.coordination_number(with_walls=True)
+    if coordination >= MIN_COORDINATION:
+        return None
+    return (f"the consolidated packing of {engine.n} spheres has a mean coordination of "
+            f"{coordination:.2f} contacts per sphere (walls included), below the "
+            f"{MIN_COORDINATION:g} of a mechanically stable packing: it is no sample to shear; "
+            "use more particles (1800 in the paper) or a denser consolidation")
+
+
 def _protocol_state(info: dict, arrays: dict, engine: Engine, where: str) -> dict:
     """The protocol state of a checkpoint's ``info``, each key checked (type, range, shape)."""
     import numbers
@@ -438,13 +450,9 @@ class TriaxialRun:
 
     def _start_shear(self, row: dict) -> None:
         cfg, eng = self.config, self.engine
-        coordination = eng.coordination_number(with_walls=True)
-        if coordination < MIN_COORDINATION:
-            raise ComputationError(
-                f"the consolidated packing of {eng.n} spheres has a mean coordination of "
-                f"{coordination:.2f} contacts per sphere (walls included), below the "
-                f"{MIN_COORDINATION:g} of a mechanically stable packing: it is no sample to "
-                "shear; use more particles (1800 in the paper) or a denser consolidation")
+        problem = unstable_packing(eng)
+        if problem:
+            raise ComputationError(problem)
         self.consolidation_steps = eng.step_count
         self.L0 = box_lengths(eng.box)
         self.pos_ref = eng.pos.copy()
@@ -593,4 +601,5 @@ def run_triaxial(config: TriaxialConfig | None = None, out: str | Path | None = 
     return TriaxialRun(cfg, out, progress).run()
 
 
-__all__ = ["HISTORY_COLUMNS", "TriaxialConfig", "TriaxialRun", "run_triaxial"]
+__all__ = ["HISTORY_COLUMNS", "MIN_COORDINATION", "TriaxialConfig", "TriaxialRun", "run_triaxial",
+           "unstable_packing"]
