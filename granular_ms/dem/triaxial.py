@@ -24,19 +24,30 @@ steps to a given strain is ``∝ sqrt(κ) / I`` whatever ``ρ``). Cundall's loca
 (``-α |F| sign(v)``, α = ``local_damping_shear`` while shearing) removes kinetic energy without
 a viscous drag. Every block records the measured inertial number (largest wall strain rate)
 and the unbalanced-force ratio (mean resultant force per particle / mean contact force); the
-run reports their extremes.
+run reports their extremes, and ``quasi_static`` is false (with a warning) when, while
+shearing, the inertial number exceeded :data:`QUASI_STATIC_INERTIAL` or the unbalanced-force
+ratio :data:`QUASI_STATIC_UNBALANCED`.
+
+**Degenerate samples** are refused: fewer than
+:data:`~granular_ms.config_keys.MIN_PARTICLES` spheres (by the configuration), and a
+consolidated packing whose mean coordination is below :data:`MIN_COORDINATION`
+(:class:`~granular_ms.errors.ComputationError`).
 
 **Output** (directory ``out``): ``snapshot_NNNN.npz`` (grain-scale format, stage 0 = start of
 shearing), ``history.csv`` (one row per block: step, time, phase, box, outward wall pushes (N), wall
 stresses (Pa), box strains ``eps_aa = L_a / L_a0 − 1`` and ``eps_v = V / V0 − 1`` (finite,
 from the walls; tension positive), ``p``, ``q``, ``μ``, unbalanced force, inertial number,
 coordination, solid fraction, kinetic energy),
-``checkpoint.npz`` (rewritten at every snapshot and every ``checkpoint_blocks`` blocks of
-consolidation) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_steps``,
+``checkpoint.npz`` (rewritten at every snapshot, every ``checkpoint_blocks`` blocks of
+consolidation, and at the first block end after ``checkpoint_seconds`` (an argument of
+:class:`TriaxialRun`, ``--checkpoint-every``, default 300) of wall time since the
+last one, whichever comes first) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_steps``,
 ``shear_steps``, ``dt``, ``wall_time_s``, ``particle_steps_per_s`` = n × steps / wall time,
 ``peak_q`` (Pa), ``peak_mu``, ``axial_strain_at_peak_q``, ``final_mu``, ``final_eps_v``,
 ``max_inertial_number`` and ``max_unbalanced_force`` over the shearing blocks,
-``final_unbalanced_force``, the consolidated state, the contact law and the configuration). :meth:`TriaxialRun.resume` continues from the checkpoint and
+``final_unbalanced_force``, ``quasi_static`` and its limits, the consolidated state, the
+contact law and the configuration). :meth:`TriaxialRun.resume` checks the checkpoint (a
+damaged, edited or NaN state is refused, naming the key) and continues from it; it
 gives bit-identical results: blocks are scheduled on absolute step numbers and the engine is
 serial (one rank), hence deterministic for a seed.
 """
