@@ -102,7 +102,7 @@ def _provider(table: Any, source: str) -> dict:
                                   f"same length, found {lengths}")
     if name == "dem" and "triaxial" in provider:
         check_table(provider["triaxial"], keys.DEM_TRIAXIAL, source, "provider.triaxial", ConfigError)
-    return {k: v for k, v in table.items()}
+    return dict(table)  # as written: the factories keep their own defaults
 
 
 def well_posed(shear: float, bulk: float, mu, beta) -> bool:
@@ -128,7 +128,8 @@ def _as_max(values) -> float:
     return max(values) if isinstance(values, (list, tuple)) else float(values)
 
 
-def _dataclass(cls, table: dict, section: str, source: str):
+def _dataclass(cls, table: dict, source: str):
+    """``cls(**table)``, a cross-key error of the dataclass naming ``source``."""
     try:
         return cls(**table)
     except InputError as exc:
@@ -151,13 +152,13 @@ def from_dict(data: dict[str, Any], source: str = "<dict>") -> RunConfig:
     solver = check_table(data.get("solver", {}), keys.SOLVER, source, "solver", ConfigError)
     output = check_table(data.get("output", {}), keys.OUTPUT, source, "output", ConfigError)
     provider = _provider(data["provider"], source)
-    material_obj = _dataclass(Material, material, "material", source)
+    material_obj = _dataclass(Material, material, source)
     _check_well_posed(material_obj, provider, source)
     return RunConfig(
         mesh=mesh,
         material=material_obj,
-        loading=_dataclass(Loading, loading, "loading", source),
-        solver=_dataclass(SolverOptions, solver, "solver", source),
+        loading=_dataclass(Loading, loading, source),
+        solver=_dataclass(SolverOptions, solver, source),
         provider=provider,
         output_dir=Path(output["dir"]),
         write_xdmf=output["xdmf"],

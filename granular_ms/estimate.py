@@ -75,25 +75,31 @@ class MeshSize:
     dofs: int
 
 
+def _ceil(x: float) -> int:
+    """⌈x⌉, capped at 1e30 so that a vanishing element size gives a huge count, not inf."""
+    return math.ceil(min(x, 1e30)) if math.isfinite(x) else 10 ** 30
+
+
 def _tet_edges(vertices_2d: int, edges_2d: int, layers: int) -> int:
     # horizontal edges on every level, vertical edges and one diagonal per side face per layer
     return edges_2d * (layers + 1) + vertices_2d * layers + edges_2d * layers
 
 
 def _cylinder(diameter: float, height: float, size: float, cell: str, degree: int) -> tuple[int, int, int]:
+    size = max(size, 1e-12 * min(diameter, height))  # below that, "too many" is all there is to say
     radius = 0.5 * diameter
-    layers = max(1, math.ceil(height / size))
+    layers = max(1, _ceil(height / size))
     if cell == "hexahedron":
-        n = max(2, math.ceil(0.5 * math.pi * radius / size))
-        m = max(1, math.ceil((1.0 - OGRID_CORE) * radius / size))
+        n = max(2, _ceil(0.5 * math.pi * radius / size))
+        m = max(1, _ceil((1.0 - OGRID_CORE) * radius / size))
         cells = (n * n + 4 * n * m) * layers
         vertices = ((n + 1) ** 2 + 4 * n * m) * (layers + 1)
         if degree == 1:
             return cells, vertices, vertices
         n2, m2 = 2 * n, 2 * m
         return cells, vertices, ((n2 + 1) ** 2 + 4 * n2 * m2) * (2 * layers + 1)
-    boundary = max(3, math.ceil(math.pi * diameter / size))
-    triangles = max(boundary, round(TET_AREA_COEFFICIENT * math.pi * radius ** 2 / size ** 2
+    boundary = max(3, _ceil(math.pi * diameter / size))
+    triangles = max(boundary, _ceil(TET_AREA_COEFFICIENT * math.pi * (radius / size) ** 2
                                     + TET_PERIMETER_COEFFICIENT * math.pi * diameter / size))
     vertices_2d = triangles // 2 + boundary // 2 + 1  # Euler's formula of a triangulated disk
     edges_2d = (3 * triangles + boundary) // 2
@@ -171,6 +177,10 @@ def _megabytes(mb: float) -> str:
     return f"{mb:,.0f} MB"
 
 
+def _number(n: int) -> str:
+    return f"{n:,}" if n < 10 ** 12 else f"{float(n):.3g}"
+
+
 def _duration(seconds: float) -> str:
     if seconds < 120:
         return f"{seconds:.0f} s"
@@ -200,7 +210,7 @@ def continuum_resources(size: MeshSize, steps: int, linear: str = "mumps", ranks
     family = solver_family(linear, size.dofs)
     memory = ranks * BASE_MB + _power(MEMORY_LAW[family], size.dofs)
     per_iteration = _power(TIME_LAW[family], size.dofs) / max(1, ranks)
-    what = f"{size.kind} of {size.cells:,} {size.cell} cells, {size.dofs:,} dofs ({family})"
+    what = f"{size.kind} of {_number(size.cells)} {size.cell} cells, {_number(size.dofs)} dofs ({family})"
     return Resources(what, memory, steps * ITERATIONS_PER_STEP * per_iteration)
 
 
@@ -220,7 +230,7 @@ DEM_CONSOLIDATION_STEPS = 36_000
 def dem_resources(particles: int, steps: float) -> Resources:
     """Memory and time of a DEM run of ``particles`` spheres over ``steps`` time steps."""
     memory = DEM_BASE_MB + particles * DEM_BYTES_PER_PARTICLE / 2 ** 20
-    return Resources(f"DEM of {particles:,} spheres, about {steps:,.0f} steps", memory,
+    return Resources(f"DEM of {_number(particles)} spheres, about {_number(round(steps))} steps", memory,
                      particles * steps / DEM_PARTICLE_STEPS_PER_S)
 
 
