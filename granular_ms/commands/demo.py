@@ -140,7 +140,7 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--data", default=None, metavar="DIR",
                    help="DIC data set (stage_K.tsv|csv, load_curve.csv, dic.json); default: a "
                    "manufactured Hostun-like one written into OUT/data")
-    p.add_argument("--mesh-size", type=T.positive_float, default=d.mesh_size,
+    p.add_argument("--mesh-size", type=T.length, default=d.mesh_size,
                    help=f"element size of the gmsh cylinder, m (default {d.mesh_size})")
     p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
                    help=f"cylinder elements (default {d.cell})")

@@ -59,12 +59,12 @@ def register(sub) -> None:
 
     d = Spec()
     s.add_argument("out", type=Path, metavar="OUT", help="output directory")
-    s.add_argument("--diameter", type=T.positive_float, default=d.diameter, help=f"m (default {d.diameter})")
-    s.add_argument("--height", type=T.positive_float, default=d.height, help=f"m (default {d.height})")
-    s.add_argument("--voxel-size", type=T.positive_float, default=d.voxel_size, help=f"m (default {d.voxel_size})")
+    s.add_argument("--diameter", type=T.length, default=d.diameter, help=f"m (default {d.diameter})")
+    s.add_argument("--height", type=T.length, default=d.height, help=f"m (default {d.height})")
+    s.add_argument("--voxel-size", type=T.length, default=d.voxel_size, help=f"m (default {d.voxel_size})")
     s.add_argument("--spacing", type=T.positive_int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
-    s.add_argument("--confining", type=T.positive_float, default=d.confining, help=f"Pa (default {d.confining:g})")
-    s.add_argument("--young", type=T.positive_float, default=d.young, help=f"Pa (default {d.young:g})")
+    s.add_argument("--confining", type=T.stress, default=d.confining, help=f"Pa (default {d.confining:g})")
+    s.add_argument("--young", type=T.modulus, default=d.young, help=f"Pa (default {d.young:g})")
     s.add_argument("--poisson", type=T.poisson, default=d.poisson, help=f"(default {d.poisson})")
     s.add_argument("--mu-cv", type=T.friction, default=d.mu_cv, help=f"(default {d.mu_cv})")
     s.add_argument("--elastic-stages", type=T.positive_int, default=d.elastic_stages)
@@ -77,7 +77,7 @@ def register(sub) -> None:
                    help=f"band deviatoric strain per localised stage (default {d.band_increment})")
     s.add_argument("--band-dip", type=T.degrees, default=d.band_dip, help=f"degrees (default {d.band_dip})")
     s.add_argument("--band-azimuth", type=T.degrees, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
-    s.add_argument("--band-thickness", type=T.positive_float, default=d.band_thickness, help=f"m (default {d.band_thickness})")
+    s.add_argument("--band-thickness", type=T.length, default=d.band_thickness, help=f"m (default {d.band_thickness})")
     s.add_argument("--beta-curve", type=str, default=None, metavar="G:B,G:B,...",
                    help="prescribed beta(gamma) table (default "
                    + ",".join(f"{g:g}:{b:g}" for g, b in zip(d.beta_gamma, d.beta_values)) + ")")
@@ -101,8 +101,8 @@ def register(sub) -> None:
     a.add_argument("--displacements", choices=("incremental", "total"),
                    help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
     a.add_argument("--format", choices=("spam", "tomowarp2", "csv"), help="default: from each header")
-    a.add_argument("--voxel-size", type=T.positive_float, help="m per voxel (spam, TomoWarp2)")
-    a.add_argument("--confining", type=T.positive_float, help="confining pressure, Pa (magnitude)")
+    a.add_argument("--voxel-size", type=T.length, help="m per voxel (spam, TomoWarp2)")
+    a.add_argument("--confining", type=T.stress, help="confining pressure, Pa (magnitude)")
     a.add_argument("--min-status", type=T.finite_float, help="spam: good nodes have returnStatus >= this")
     a.add_argument("--min-cc", type=T.finite_float, help="minimum pixel-search / TomoWarp2 correlation")
     a.add_argument("--specimen", type=lambda t: _floats(t, 5, "--specimen"),

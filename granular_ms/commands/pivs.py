@@ -130,7 +130,7 @@ def register(sub) -> None:
                    "PivHistory.smoothed")
     p.add_argument("--smooth-mu", action="store_true",
                    help="also smooth μ from stress (moving average over W stages)")
-    p.add_argument("--elastic-below", type=T.positive_float, metavar="Q",
+    p.add_argument("--elastic-below", type=T.stress, metavar="Q",
                    help="calibrate K and G on the stages with q <= Q Pa; writes elastic.json")
     p.add_argument("--no-plot", action="store_true", help="do not write pivs.png")
     p.set_defaults(func=run)

@@ -74,6 +74,12 @@ positive_int = checked(Integer(ge=1), "positive integer")
 non_negative_int = checked(Integer(ge=0), "non-negative integer")
 #: Poisson's ratio, in (−1, 0.5).
 poisson = checked(Real(gt=-1.0, lt=0.5), "Poisson's ratio")
+#: A length, > 0 and at most 100 m.
+length = checked(Real("m", gt=0.0, le=100.0), "length")
+#: A stress magnitude, > 0 and at most 10 GPa.
+stress = checked(Real("Pa", gt=0.0, le=1e10), "stress")
+#: An elastic modulus, > 0 and at most 1e12 Pa (diamond: 5e11).
+modulus = checked(Real("Pa", gt=0.0, le=1e12), "modulus")
 #: A friction coefficient μ of the Drucker–Prager cone, in [0, 3).
 friction = checked(Real(ge=0.0, lt=3.0), "friction coefficient")
 #: An angle in degrees, in [−360, 360].
@@ -89,6 +95,6 @@ def odd_positive_int(text: str) -> int:
 
 
 __all__ = ["checked", "degrees", "finite_float", "fraction", "friction",
-           "negative_float", "non_negative_float", "non_negative_int", "odd_positive_int", "of",
-           "open_fraction", "unit_fraction",
+           "length", "modulus", "negative_float", "non_negative_float", "non_negative_int", "odd_positive_int", "of",
+           "open_fraction", "stress", "unit_fraction",
            "poisson", "positive_float", "positive_int"]
