@@ -288,3 +288,20 @@ def test_nan_checkpoint_on_two_ranks(work):
     res = run_cli(["dem", "triaxial", "--restart", "--out", "dem", "--no-progress"], cwd=work, ranks=2)
     assert_clean_error(res, 2, "checkpoint.npz", "'engine/vel' holds")
     assert_unchanged(work / "dem", before)
+
+
+# ------------------------------------------------------------------------------ provider answers
+@pytest.mark.parametrize("ranks", [1, 2])
+@pytest.mark.parametrize("rows, needles", [
+    ("0.0,3.5,0.1\n1.0,3.5,0.1\n", ("mu = 3.5", "must lie in [0, 3)")),
+    ("0.0,1.2,-2.0\n1.0,1.2,-2.0\n", ("beta = -2", "3G + K mu beta > 0")),
+])
+def test_a_provider_answer_outside_the_model_stops_the_run(work, ranks, rows, needles):
+    """The table of a file is not seen by the configuration check: its answers are checked at
+    every load step, on every rank, and the run stops naming the provider and its file."""
+    (work / "pivs.csv").write_text("gamma,mu,beta\n" + rows)
+    _edit(work, 'name = "constant"\nmu = 1.2\nbeta = 0.2', 'name = "table"\nfile = "pivs.csv"')
+    res = run_cli(["triaxial", "bad.toml", "--out", "out"], cwd=work, ranks=ranks)
+    assert_clean_error(res, 2, "provider 'table' (pivs.csv)", "load step 1", *needles)
+    assert not (work / "out").exists()
+    assert_no_leftovers(work / "out")
