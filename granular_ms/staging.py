@@ -27,6 +27,7 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from granular_ms import interrupts
 from granular_ms.errors import ComputationError, InputError
 from granular_ms.workflows import parallel
 
@@ -238,20 +239,22 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
     size = 1 if comm is None else comm.size
     root = comm is None or comm.rank == 0
     side = parallel.side_comm(comm) if size > 1 else None
-    stage, error = None, None
-    if root:
-        try:
-            target = check_target(out, option, inputs)
-            stage = Stage(target, option, tuple(carry), None if seed is None
-                          else Path(os.path.abspath(seed)), out)
-        except InputError as exc:
-            error = str(exc)
-    if size > 1:
-        path, error = comm.bcast((str(stage.path) if stage else None, error), root=0)
-    else:
-        path = str(stage.path) if stage else None
-    if error is not None:
-        raise InputError(error)
+
+    def prepare() -> Stage:
+        target = check_target(out, option, inputs)
+        with interrupts.deferred():
+            stage = Stage(target, option, tuple(carry),
+                          None if seed is None else Path(os.path.abspath(seed)), out)
+            try:
+                interrupts.check()
+            except KeyboardInterrupt:
+                stage.discard()
+                raise
+        return stage
+
+    # rank 0 prepares; a failure there is raised on every rank
+    stage = parallel.on_root(comm, prepare, f"preparing {option} {out}")
+    path = str(stage.path)
     try:
         try:
             yield Path(path)
@@ -267,7 +270,8 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
             if agreement is not None:
                 _mark(exc, agreement)
         if root:
-            stage.discard(keep_partial)
+            with interrupts.deferred():
+                stage.discard(keep_partial)
         elif agreement is None:
             # rank 0 waits in a collective and the job is about to be ended: clear up for it
             shutil.rmtree(path, ignore_errors=True)
@@ -276,14 +280,16 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
         agreement = parallel.agree(side, 0, False, None)
         if agreement.code != 0:
             if root:
-                stage.discard(keep_partial)
+                with interrupts.deferred():
+                    stage.discard(keep_partial)
             failure = parallel.PeerFailure(agreement.code, agreement.reporter)
             _mark(failure, agreement)
             raise failure
     error = None
     if root:
         try:
-            stage.commit()
+            with interrupts.deferred():  # the renames are not to be cut in half
+                stage.commit()
         except InputError as exc:
             error = str(exc)
     if size > 1:

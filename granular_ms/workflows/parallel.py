@@ -64,8 +64,9 @@ def _wait(request, timeout: float | None) -> bool:
 def on_root(comm, fn: Callable[[], T], what: str = "work on rank 0") -> T:
     """``fn()`` on rank 0 of ``comm``; every rank returns its result, or raises.
 
-    A granular-ms error of ``fn`` is re-raised as it is on rank 0 and as a :class:`RootError`
-    with the same message and exit code on the other ranks. Any other exception becomes a
+    A granular-ms error of ``fn`` is re-raised as it is on rank 0 and as an error of the same
+    class, message and exit code on the other ranks (a :class:`RootError` if the class cannot
+    be made from a message). Any other exception becomes a
     :class:`RootError` naming ``what`` on every rank, chained to the original on rank 0.
     """
     if comm is None or comm.size == 1:
@@ -80,17 +81,31 @@ def on_root(comm, fn: Callable[[], T], what: str = "work on rank 0") -> T:
         try:
             result = fn()
         except GranularMSError as exc:  # re-raised on every rank below
-            error, original = (str(exc), exc.exit_code, False), exc
+            error, original = (type(exc), str(exc), exc.exit_code, False), exc
         except Exception as exc:
-            error, original = (f"{what} failed on rank 0: {type(exc).__name__}: {exc}", 1, True), exc
+            error, original = (RootError, f"{what} failed on rank 0: {type(exc).__name__}: {exc}",
+                               1, True), exc
     _wait(comm.Ibarrier(), None)
     result, error = comm.bcast((result, error) if comm.rank == 0 else None, root=0)
     if error is not None:
-        message, code, unexpected = error
+        cls, message, code, unexpected = error
         if comm.rank == 0 and not unexpected:
             raise original
-        raise RootError(message, code, unexpected) from original
+        raise _same_error(cls, message, code, unexpected) from original
     return result
+
+
+def _same_error(cls, message: str, code: int, unexpected: bool) -> GranularMSError:
+    """An error of rank 0's class (so that callers catch the same type on every rank)."""
+    if not unexpected and cls is not RootError:
+        try:
+            err = cls(message)
+        except TypeError:  # a class with another constructor
+            pass
+        else:
+            err.exit_code = code
+            return err
+    return RootError(message, code, unexpected)
 
 
 _SIDE: dict = {}
