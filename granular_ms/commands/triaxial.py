@@ -24,7 +24,6 @@ def load_config(path: str):
 def run(args) -> int:
     from mpi4py import MPI
 
-    from granular_ms.multiscale import run_triaxial
     from granular_ms.staging import staged
 
     comm = MPI.COMM_WORLD
@@ -32,6 +31,8 @@ def run(args) -> int:
     out = Path(args.out) if args.out else cfg.output_dir
     option = "--out" if args.out else f"{args.config}: [output] dir"
     with staged(out, comm=comm, option=option, inputs=[args.config]) as stage:
+        from granular_ms.multiscale import run_triaxial  # dolfinx: only once --out is usable
+
         summary = run_triaxial(cfg, comm, out_dir=stage)
     if comm.rank == 0:
         print(f"peak q = {summary['peak_q']:.6g} Pa, final q = {summary['final_q']:.6g} Pa, "
