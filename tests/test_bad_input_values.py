@@ -3,8 +3,9 @@
 Every case runs ``granular-ms`` in a subprocess (:mod:`cli_cases`) and checks the exit code, the
 one error line naming the file and key or the option, that no traceback is printed, and where a
 result exists already, that it is byte-identical afterwards. The ``ranks=2`` cases run under
-``mpirun -n 2`` with the helper's timeout, so a value refused on one rank only would show as a
-hang. The cases launch ``mpirun`` themselves: no ``mpi`` marker, they run in the serial pass.
+``mpirun -n 2`` within the timeout of :func:`cli_cases.run_cli`, so a value refused on one rank
+only would show as a hang. The cases launch ``mpirun`` themselves: no ``mpi`` marker, they run
+in the serial pass.
 """
 
 from __future__ import annotations

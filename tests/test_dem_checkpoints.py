@@ -1,6 +1,6 @@
 """DEM checkpoints: written on a time interval as well as a step interval, and a checkpoint that
-cannot be written (a full disk, a file-size limit) is reported with the
-system's reason, naming the file, and the previous checkpoint is kept.
+cannot be written (a full disk, a file-size limit) is reported with the system's reason, naming
+the file, and the previous checkpoint is kept.
 
 The failure is real: the write runs in a subprocess whose file-size limit (RLIMIT_FSIZE) is
 below the checkpoint's size, so the kernel refuses the write with EFBIG, as it refuses one
