@@ -249,7 +249,7 @@ def test_truncated_checkpoint(work):
     ck = work / "dem" / "checkpoint.npz"
     ck.write_bytes(ck.read_bytes()[:1000])
     res, before = _restart(work)
-    assert_clean_error(res, 2, "checkpoint.npz", "truncated?")
+    assert_clean_error(res, 2, f"checkpoint {Path('dem') / 'checkpoint.npz'}", "truncated?")
     assert_unchanged(work / "dem", before)
 
 
@@ -278,7 +278,7 @@ def test_edited_checkpoint_is_named_and_not_restarted(work, case):
     change, *needles = CHECKPOINT_CASES[case]
     _rewrite_checkpoint(ck, **change(ck))
     res, before = _restart(work)
-    assert_clean_error(res, 2, "checkpoint", "checkpoint.npz", *needles)
+    assert_clean_error(res, 2, f"checkpoint {Path('dem') / 'checkpoint.npz'}", *needles)
     assert_unchanged(work / "dem", before)
 
 
@@ -287,7 +287,7 @@ def test_nan_checkpoint_on_two_ranks(work):
     _rewrite_checkpoint(ck, engine__vel=np.full_like(np.load(ck)["engine/vel"], np.inf))
     before = tree_digest(work / "dem")
     res = run_cli(["dem", "triaxial", "--restart", "--out", "dem", "--no-progress"], cwd=work, ranks=2)
-    assert_clean_error(res, 2, "checkpoint.npz", "'engine/vel' holds")
+    assert_clean_error(res, 2, f"checkpoint {Path('dem') / 'checkpoint.npz'}", "'engine/vel' holds")
     assert_unchanged(work / "dem", before)
 
 

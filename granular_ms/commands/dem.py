@@ -69,6 +69,9 @@ def _start(args, cfg, out: Path) -> tuple[Path | None, str]:
     if args.restart:
         for place in (partial, out):
             if (place / CHECKPOINT).is_file():
+                from granular_ms.dem.triaxial import TriaxialRun
+
+                TriaxialRun.resume(place)  # a damaged checkpoint is named where the user has it
                 return place, f"continuing the run in {place}"
         raise CheckpointError(f"--restart: no such file {out / CHECKPOINT} (and no unfinished "
                               f"run in {partial})")
