@@ -21,6 +21,9 @@ from pathlib import Path
 
 import pytest
 
+from granular_ms import cli
+from granular_ms.errors import ComputationError, InputError
+
 from cli_cases import (assert_clean_error, assert_no_leftovers, assert_success, assert_unchanged,
                        copy_tree, leftovers, run_cli, small_triaxial, tree_digest)
 
@@ -462,3 +465,38 @@ def test_triaxial_full_disk_leaves_the_previous_result(work, small_disk, ranks):
     assert_clean_error(res, 1, str(small_disk))
     assert_unchanged(small_disk / "good", before)
     assert_no_leftovers(small_disk / "good")
+
+
+def test_dem_full_disk_at_a_checkpoint(work, small_disk):
+    res = run_cli(["dem", "triaxial", *DEM, "--out", small_disk / "run"], cwd=work)
+    assert_clean_error(res, 1, "No space left on device", str(small_disk))
+    assert "Exception ignored" not in res.stderr and "seek of closed file" not in res.stderr
+    assert not (small_disk / "run").exists()
+
+
+# ------------------------------------------------------------------------------ the error path
+def _raise(exc):
+    def fn():
+        raise exc
+    return fn
+
+
+@pytest.mark.parametrize("exc, code, text", [
+    (InputError("run.toml: [loading] steps: expected an integer"), 2, "error: run.toml: [loading]"),
+    (ComputationError("step 3: Newton did not converge"), 1, "error: step 3: Newton"),
+    (OSError(28, "No space left on device", "out/fields.h5"), 1,
+     "error: out/fields.h5: No space left on device"),
+    (KeyboardInterrupt(), 130, "interrupted"),
+], ids=["input", "computation", "system", "interrupt"])
+def test_one_line_per_kind_of_failure(capsys, exc, code, text):
+    assert cli.guarded("triaxial", _raise(exc), comm=None) == code
+    err = capsys.readouterr().err
+    assert err.startswith(f"granular-ms triaxial: {text}")
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_bug_shows_its_traceback(capsys):
+    assert cli.guarded("triaxial", _raise(ZeroDivisionError("division by zero")), comm=None) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError" in err
+    assert err.splitlines()[-1].startswith("granular-ms triaxial: internal error (ZeroDivisionError)")
