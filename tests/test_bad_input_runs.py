@@ -202,7 +202,8 @@ def test_triaxial_refused_value_leaves_the_previous_result(work, ranks):
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_triaxial_newton_failure_leaves_the_previous_result(work, ranks):
-    _config(work, "newton.toml", extra="[solver]\nrtol = 1e-30\nmax_iterations = 1\nmax_cuts = 0\n")
+    # plastic steps of 0.017 axial strain need more than two Newton iterations
+    _config(work, "newton.toml", axial_strain=0.05, extra="[solver]\nmax_iterations = 2\nmax_cuts = 0\n")
     before = tree_digest(work / "triaxial")
     res = run_cli(["triaxial", "newton.toml", "--out", "triaxial"], cwd=work, ranks=ranks)
     assert_clean_error(res, 1, "Newton")
