@@ -116,7 +116,9 @@ def register(sub) -> None:
         description="Quasi-static triaxial test between six rigid frictionless walls: isotropic "
         "consolidation to the confining stress by servo-controlled walls, then constant axial "
         "strain rate (z) with the lateral walls servo-controlled. Writes snapshot_NNNN.npz, "
-        "history.csv, checkpoint.npz and run.json to --out.",
+        "history.csv, checkpoint.npz and run.json to --out, as a unit once the run ends; a "
+        "failed or interrupted run is kept next to --out (.NAME.partial) and the same command "
+        "continues it.",
     )
     t.add_argument("--particles", type=int, default=1800, help="number of spheres (default 1800)")
     t.add_argument("--confining", type=float, default=170e3, metavar="PA",
