@@ -77,8 +77,12 @@ def write_strain_fields(path: str | Path, a, comm=None) -> Path:
         if comm.rank == 0:
             for name in os.listdir(tmp):
                 os.replace(os.path.join(tmp, name), path.parent / name)
-    finally:
-        comm.Barrier()
+    except BaseException:
+        # no collective call here: the other ranks may wait in one this rank has left
         if comm.rank == 0:
             shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    comm.Barrier()
+    if comm.rank == 0:
+        shutil.rmtree(tmp, ignore_errors=True)
     return path
