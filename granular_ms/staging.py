@@ -1,7 +1,7 @@
 """A result directory written as a unit.
 
 A command writes its results into a fresh *staging* directory next to ``--out``
-(``PARENT/.NAME.staging-PID-XXXX``) and, only when every rank has succeeded, moves it into
+(``PARENT/.NAME.staging-HOST-PID-XXXX``) and, only when every rank has succeeded, moves it into
 place: the previous result is first renamed aside (``.NAME.previous-XXXX``), the staging
 directory renamed to ``NAME``, and the previous result removed last. A run that fails, is
 interrupted or finds the disk full removes its staging directory and leaves ``--out`` as it
@@ -23,6 +23,7 @@ import contextlib
 import logging
 import os
 import shutil
+import socket
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -50,10 +51,16 @@ def _staging_prefix(out: Path) -> str:
     return f".{out.name}.staging-"
 
 
+def _owner() -> str:
+    """``HOST-PID`` of this process, as staging directories are named (no dashes in HOST)."""
+    return f"{socket.gethostname().replace('-', '_')}-{os.getpid()}"
+
+
 def _remove_dead_stagings(out: Path) -> None:
     """Staging directories of runs that were killed (their process is gone) on this machine."""
-    for path in out.parent.glob(_staging_prefix(out) + "*"):
-        pid = path.name[len(_staging_prefix(out)):].split("-")[0]
+    host = _owner().rsplit("-", 1)[0]
+    for path in out.parent.glob(f"{_staging_prefix(out)}{host}-*"):
+        pid = path.name[len(_staging_prefix(out)) + len(host) + 1:].split("-")[0]
         if not pid.isdigit() or int(pid) == os.getpid():
             continue
         try:
@@ -135,7 +142,7 @@ class Stage:
         self.created = _make_parents(parent, option, given)
         _remove_dead_stagings(out)
         try:
-            self.path = Path(tempfile.mkdtemp(prefix=f"{_staging_prefix(out)}{os.getpid()}-",
+            self.path = Path(tempfile.mkdtemp(prefix=f"{_staging_prefix(out)}{_owner()}-",
                                               dir=parent))
         except OSError as exc:
             _remove_empty(self.created)

@@ -7,6 +7,7 @@ failure on any one rank must leave the previous result in place on every rank's 
 from __future__ import annotations
 
 import os
+import socket
 
 import pytest
 
@@ -110,11 +111,14 @@ def test_seed_and_partial(tmp_path):
 
 def test_staging_of_a_killed_run_is_cleared(tmp_path):
     out = tmp_path / "out"
-    dead = tmp_path / ".out.staging-999999999-abc"
+    host = socket.gethostname().replace("-", "_")
+    dead = tmp_path / f".out.staging-{host}-999999999-abc"
+    elsewhere = tmp_path / ".out.staging-otherhost-999999999-abc"
+    elsewhere.mkdir()
     dead.mkdir()
     with staged(out) as stage:
         (stage / "f").write_text("1")
-    assert not dead.exists() and _hidden(out) == []
+    assert not dead.exists() and _hidden(out) == [elsewhere.name]  # another machine's: kept
 
 
 @pytest.mark.parametrize("target, message", [
