@@ -21,6 +21,9 @@ from pathlib import Path
 
 import pytest
 
+from granular_ms import cli
+from granular_ms.errors import ComputationError, InputError
+
 from cli_cases import (assert_clean_error, assert_no_leftovers, assert_success, assert_unchanged,
                        copy_tree, leftovers, run_cli, small_triaxial, tree_digest)
 
@@ -199,7 +202,8 @@ def test_triaxial_refused_value_leaves_the_previous_result(work, ranks):
 
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_triaxial_newton_failure_leaves_the_previous_result(work, ranks):
-    _config(work, "newton.toml", extra="[solver]\nrtol = 1e-30\nmax_iterations = 1\nmax_cuts = 0\n")
+    # plastic steps of 0.017 axial strain need more than two Newton iterations
+    _config(work, "newton.toml", axial_strain=0.05, extra="[solver]\nmax_iterations = 2\nmax_cuts = 0\n")
     before = tree_digest(work / "triaxial")
     res = run_cli(["triaxial", "newton.toml", "--out", "triaxial"], cwd=work, ranks=ranks)
     assert_clean_error(res, 1, "Newton")
@@ -462,3 +466,38 @@ def test_triaxial_full_disk_leaves_the_previous_result(work, small_disk, ranks):
     assert_clean_error(res, 1, str(small_disk))
     assert_unchanged(small_disk / "good", before)
     assert_no_leftovers(small_disk / "good")
+
+
+def test_dem_full_disk_at_a_checkpoint(work, small_disk):
+    res = run_cli(["dem", "triaxial", *DEM, "--out", small_disk / "run"], cwd=work)
+    assert_clean_error(res, 1, "No space left on device", str(small_disk))
+    assert "Exception ignored" not in res.stderr and "seek of closed file" not in res.stderr
+    assert not (small_disk / "run").exists()
+
+
+# ------------------------------------------------------------------------------ the error path
+def _raise(exc):
+    def fn():
+        raise exc
+    return fn
+
+
+@pytest.mark.parametrize("exc, code, text", [
+    (InputError("run.toml: [loading] steps: expected an integer"), 2, "error: run.toml: [loading]"),
+    (ComputationError("step 3: Newton did not converge"), 1, "error: step 3: Newton"),
+    (OSError(28, "No space left on device", "out/fields.h5"), 1,
+     "error: out/fields.h5: No space left on device"),
+    (KeyboardInterrupt(), 130, "interrupted"),
+], ids=["input", "computation", "system", "interrupt"])
+def test_one_line_per_kind_of_failure(capsys, exc, code, text):
+    assert cli.guarded("triaxial", _raise(exc), comm=None) == code
+    err = capsys.readouterr().err
+    assert err.startswith(f"granular-ms triaxial: {text}")
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_bug_shows_its_traceback(capsys):
+    assert cli.guarded("triaxial", _raise(ZeroDivisionError("division by zero")), comm=None) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "ZeroDivisionError" in err
+    assert err.splitlines()[-1].startswith("granular-ms triaxial: internal error (ZeroDivisionError)")
