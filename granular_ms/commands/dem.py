@@ -7,54 +7,120 @@ import logging
 import sys
 from pathlib import Path
 
+from granular_ms.errors import InputError
+
 log = logging.getLogger(__name__)
 
 #: Keys of run.json printed at the end of a run.
 SUMMARY_KEYS = ("n_particles", "steps", "dt", "wall_time_s", "particle_steps_per_s", "peak_q",
-                "peak_mu", "max_inertial_number", "final_unbalanced_force")
+                "peak_mu", "max_inertial_number", "final_unbalanced_force", "quasi_static")
+
+
+def _config(args):
+    """The run's settings from the options; every option is checked before any file is touched."""
+    from granular_ms.dem.triaxial import TriaxialConfig
+
+    try:
+        cfg = TriaxialConfig(
+            n_particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
+            seed=args.seed, distribution=args.distribution, d50=args.d50, spread=args.spread,
+            aspect=args.aspect, kappa=args.kappa, inertial_number=args.inertial_number,
+            consolidation_friction=args.consolidation_friction,
+            local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
+            block_steps=args.block_steps, dt_factor=args.dt_factor,
+            probe_strain=args.probe_strain,
+        )
+        # the contact law and the size distribution check the values they are made from
+        cfg.contact()
+        cfg.radius_distribution()
+        return cfg
+    except InputError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise InputError(str(exc)) from None
+
+
+def _settings_of(directory: Path) -> dict | None:
+    """The settings of the run checkpointed in ``directory``, or None (none, or unreadable)."""
+    from granular_ms.dem.checkpoint import load_checkpoint
+    from granular_ms.dem.triaxial import CHECKPOINT
+
+    if not (directory / CHECKPOINT).is_file():
+        return None
+    try:
+        return load_checkpoint(directory / CHECKPOINT)[1].get("config")
+    except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint: run anew, say why
+        log.warning("%s: %s; it is not continued", directory / CHECKPOINT, exc)
+        return None
+
+
+def _start(args, cfg, out: Path) -> tuple[Path | None, str]:
+    """Where the run starts from: (directory to continue, or None for a new run, and why).
+
+    ``--restart`` continues the unfinished run kept next to ``out`` if there is one, else the
+    run in ``out``. Without it, a run with the same settings in either place is continued (a
+    continued run is bit-identical to an uninterrupted one; a finished one is only rewritten),
+    and ``out`` holding a run with other settings is replaced only with ``--overwrite``.
+    """
+    from granular_ms.dem.checkpoint import CheckpointError
+    from granular_ms.dem.triaxial import CHECKPOINT
+    from granular_ms.staging import partial_path
+
+    partial = partial_path(out)
+    if args.restart:
+        for place in (partial, out):
+            if (place / CHECKPOINT).is_file():
+                from granular_ms.dem.triaxial import TriaxialRun
+
+                TriaxialRun.resume(place)  # a damaged checkpoint is named where the user has it
+                return place, f"continuing the run in {place}"
+        raise CheckpointError(f"--restart: no such file {out / CHECKPOINT} (and no unfinished "
+                              f"run in {partial})")
+    wanted = cfg.to_dict()
+    for place in (partial, out):
+        if _settings_of(place) == wanted:
+            return place, f"continuing the run with the same settings in {place}"
+    if not args.overwrite and (out / CHECKPOINT).exists():
+        raise InputError(f"--out {out}: holds a DEM run with other settings ({CHECKPOINT}); "
+                         "--restart continues it, --overwrite replaces it")
+    return None, "a new run"
 
 
 def run_triaxial(args) -> int:
-    from granular_ms.dem.checkpoint import CheckpointError
-    from granular_ms.dem.triaxial import CHECKPOINT, RUN_JSON, TriaxialConfig, TriaxialRun
+    from granular_ms.dem.triaxial import RUN_JSON, TriaxialRun
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import on_root, world
 
+    comm = world()
     out = Path(args.out)
     progress = not args.no_progress and sys.stderr.isatty() or args.progress
-    if args.restart:
-        try:
-            run = TriaxialRun.resume(out, progress=progress)
-        except CheckpointError as exc:
-            log.error("%s", exc)
-            return 1
-    else:
-        if (out / CHECKPOINT).exists() and not args.overwrite:
-            log.error("%s already holds a run (%s); use --restart to continue it or --overwrite "
-                      "to start again", out, CHECKPOINT)
-            return 1
-        try:
-            cfg = TriaxialConfig(
-                n_particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
-                seed=args.seed, distribution=args.distribution, d50=args.d50, spread=args.spread,
-                aspect=args.aspect, kappa=args.kappa, inertial_number=args.inertial_number,
-                consolidation_friction=args.consolidation_friction,
-                local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
-                block_steps=args.block_steps, dt_factor=args.dt_factor,
-                probe_strain=args.probe_strain,
-            )
-        except ValueError as exc:
-            log.error("%s", exc)
-            return 2
-        out.mkdir(parents=True, exist_ok=True)
-        for old in out.glob("snapshot_*.npz"):
-            old.unlink()
-        run = TriaxialRun(cfg, out, progress=progress)
-    summary = run.run(stop_after_steps=args.stop_after_steps)
-    print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
-    log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
+    cfg = None if args.restart else _config(args)
+    if cfg is not None and not args.no_size_check:
+        from granular_ms import estimate
+
+        estimate.check_resources(estimate.dem_triaxial_resources(cfg), f"--particles {cfg.n_particles}")
+    seed, why = on_root(comm, lambda: _start(args, cfg, out), "checking --out")
+
+    def work(stage: Path) -> dict:
+        log.info("DEM triaxial into %s: %s", out, why)
+        every = args.checkpoint_every
+        run = (TriaxialRun.resume(stage, progress=progress, checkpoint_seconds=every) if seed
+               else TriaxialRun(cfg, stage, progress=progress, checkpoint_seconds=every))
+        return run.run(stop_after_steps=args.stop_after_steps)
+
+    # an interrupted or failed run keeps its work next to --out, to be continued
+    with staged(out, comm=comm, seed=seed, keep_partial=True) as stage:
+        summary = on_root(comm, lambda: work(stage), "the DEM run")
+    if comm is None or comm.rank == 0:
+        print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
+        log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))
     return 0
 
 
 def register(sub) -> None:
+    from granular_ms.commands.types import of, positive_float, positive_int
+    from granular_ms.config_keys import DEM_TRIAXIAL as DEM
+
     p = sub.add_parser("dem", help="built-in DEM engine (numba)")
     dsub = p.add_subparsers(dest="dem_command", metavar="DEM_COMMAND")
     t = dsub.add_parser(
@@ -63,43 +129,53 @@ def register(sub) -> None:
         description="Quasi-static triaxial test between six rigid frictionless walls: isotropic "
         "consolidation to the confining stress by servo-controlled walls, then constant axial "
         "strain rate (z) with the lateral walls servo-controlled. Writes snapshot_NNNN.npz, "
-        "history.csv, checkpoint.npz and run.json to --out.",
+        "history.csv, checkpoint.npz and run.json to --out, as a unit once the run ends; a "
+        "failed or interrupted run is kept next to --out (.NAME.partial) and the same command "
+        "continues it.",
     )
-    t.add_argument("--particles", type=int, default=1800, help="number of spheres (default 1800)")
-    t.add_argument("--confining", type=float, default=170e3, metavar="PA",
+    t.add_argument("--particles", type=of(DEM, "n_particles"), default=1800, help="number of spheres (default 1800)")
+    t.add_argument("--confining", type=of(DEM, "confining"), default=170e3, metavar="PA",
                    help="confining stress magnitude, Pa (default 170e3)")
-    t.add_argument("--axial-strain", type=float, default=0.2, metavar="E",
+    t.add_argument("--axial-strain", type=of(DEM, "axial_strain"), default=0.2, metavar="E",
                    help="target axial strain (compression, default 0.2)")
-    t.add_argument("--seed", type=int, default=0, help="random seed of the packing (default 0)")
+    t.add_argument("--seed", type=of(DEM, "seed"), default=0, help="random seed of the packing (default 0)")
     t.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    t.add_argument("--snapshot-spacing", type=float, default=0.01, metavar="DE",
+    t.add_argument("--snapshot-spacing", type=of(DEM, "snapshot_spacing"), default=0.01, metavar="DE",
                    help="axial strain between snapshots (default 0.01)")
-    t.add_argument("--inertial-number", type=float, default=1e-3, metavar="I",
+    t.add_argument("--inertial-number", type=of(DEM, "inertial_number"), default=1e-3, metavar="I",
                    help="inertial number that sets the shearing strain rate (default 1e-3)")
-    t.add_argument("--d50", type=float, default=1e-3, help="median diameter, m (default 1e-3)")
+    t.add_argument("--d50", type=of(DEM, "d50"), default=1e-3, help="median diameter, m (default 1e-3)")
     t.add_argument("--distribution", default="uniform", choices=("uniform", "lognormal", "mono"),
                    help="diameter distribution (default uniform)")
-    t.add_argument("--spread", type=float, default=1.0 / 3.0,
+    t.add_argument("--spread", type=of(DEM, "spread"), default=1.0 / 3.0,
                    help="uniform: half-width / d50; lognormal: sigma of ln d (default 1/3)")
-    t.add_argument("--aspect", type=float, default=1.0, help="initial height / width (default 1)")
-    t.add_argument("--kappa", type=float, default=1000.0,
+    t.add_argument("--aspect", type=of(DEM, "aspect"), default=1.0, help="initial height / width (default 1)")
+    t.add_argument("--kappa", type=of(DEM, "kappa"), default=1000.0,
                    help="stiffness scaling k = k_hat kappa sigma_c d50 (default 1000)")
-    t.add_argument("--consolidation-friction", type=float, default=0.0,
+    t.add_argument("--consolidation-friction", type=of(DEM, "consolidation_friction"), default=0.0,
                    help="particle friction during consolidation (default 0: dense packing)")
-    t.add_argument("--local-damping", type=float, default=0.1,
+    t.add_argument("--local-damping", type=of(DEM, "local_damping_shear"), default=0.1,
                    help="local (Cundall) damping while shearing (default 0.1)")
-    t.add_argument("--dt-factor", type=float, default=0.1,
+    t.add_argument("--dt-factor", type=of(DEM, "dt_factor"), default=0.1,
                    help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
-    t.add_argument("--probe-strain", type=float, default=1e-4, metavar="A",
+    t.add_argument("--probe-strain", type=of(DEM, "probe_strain"), default=1e-4, metavar="A",
                    help="amplitude of the elastic probes of the consolidated packing (K, G, E, nu "
                    "in run.json; half of it checks linearity; 0: none) (default 1e-4)")
-    t.add_argument("--block-steps", type=int, default=1000,
+    t.add_argument("--block-steps", type=of(DEM, "block_steps"), default=1000,
                    help="steps per compiled block between Python checks (default 1000)")
-    t.add_argument("--stop-after-steps", type=int, default=None, metavar="N",
+    t.add_argument("--stop-after-steps", type=positive_int, default=None, metavar="N",
                    help="stop (with a checkpoint) at the first block end after step N; "
                    "continue later with --restart")
-    t.add_argument("--restart", action="store_true", help="continue from DIR/checkpoint.npz (settings come from the checkpoint)")
-    t.add_argument("--overwrite", action="store_true", help="start again even if DIR holds a run")
+    t.add_argument("--checkpoint-every", type=positive_float, default=300.0, metavar="S",
+                   help="also write checkpoint.npz after S seconds of wall time, at the next block "
+                   "end (besides every snapshot and every 50 blocks of consolidation; default 300)")
+    t.add_argument("--no-size-check", action="store_true",
+                   help="run even when the estimated memory or time is beyond the machine")
+    t.add_argument("--restart", action="store_true",
+                   help="continue the unfinished run kept next to DIR after a failure or Ctrl-C, "
+                   "or the run in DIR/checkpoint.npz (settings come from the checkpoint)")
+    t.add_argument("--overwrite", action="store_true",
+                   help="replace a run with other settings in DIR")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=run_triaxial)

@@ -18,7 +18,16 @@ from __future__ import annotations
 import argparse
 import logging
 
+from granular_ms.commands import types as T
+from granular_ms.config_keys import DEM_TRIAXIAL as DEM
+from granular_ms.errors import InputError
+from granular_ms.validation import Real
+
 log = logging.getLogger(__name__)
+
+#: Inputs the demos cache inside their output directory, kept across reruns.
+DEM_CACHE = "dem"
+DATA_CACHE = "data"
 
 
 def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
@@ -32,24 +41,25 @@ def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None
     p.add_argument("--cells", type=int, choices=(8, 1), action="append",
                    help="unit cells: 8 octants or 1 (the whole sample); repeat for both "
                    "(default: both)")
-    p.add_argument("--particles", type=int, default=d.particles, help=f"spheres (default {d.particles})")
-    p.add_argument("--confining", type=float, default=d.confining, help=f"Pa (default {d.confining:g})")
-    p.add_argument("--axial-strain", type=float, default=d.axial_strain,
+    p.add_argument("--particles", type=T.of(DEM, "n_particles"), default=d.particles, help=f"spheres (default {d.particles})")
+    p.add_argument("--confining", type=T.of(DEM, "confining"), default=d.confining, help=f"Pa (default {d.confining:g})")
+    p.add_argument("--axial-strain", type=T.checked(Real(gt=0.0, le=0.5), "axial strain"), default=d.axial_strain,
                    help=f"final axial strain (default {d.axial_strain})")
-    p.add_argument("--snapshot-spacing", type=float, default=d.snapshot_spacing,
+    p.add_argument("--snapshot-spacing", type=T.of(DEM, "snapshot_spacing"), default=d.snapshot_spacing,
                    help=f"axial strain between recorded DEM stages (default {d.snapshot_spacing})")
-    p.add_argument("--seed", type=int, default=d.seed, help=f"packing seed (default {d.seed})")
-    p.add_argument("--inertial-number", type=float, default=d.inertial_number,
+    p.add_argument("--seed", type=T.non_negative_int, default=d.seed, help=f"packing seed (default {d.seed})")
+    p.add_argument("--inertial-number", type=T.of(DEM, "inertial_number"), default=d.inertial_number,
                    help=f"DEM shearing rate as an inertial number (default {d.inertial_number:g})")
-    p.add_argument("--block-steps", type=int, default=d.block_steps,
+    p.add_argument("--block-steps", type=T.of(DEM, "block_steps"), default=d.block_steps,
                    help=f"DEM steps per compiled block (default {d.block_steps})")
     p.add_argument("--elastic", choices=("probe", "fit"), default=d.elastic,
                    help="K, G from the DEM's small-strain probes of the consolidated packing "
                    f"(probe) or fitted to the linear part of the shearing (fit) (default {d.elastic})")
-    p.add_argument("--probe-strain", type=float, default=d.probe_strain,
+    p.add_argument("--probe-strain", type=T.of(DEM, "probe_strain"), default=d.probe_strain,
                    help=f"amplitude of the DEM's elastic probes (default {d.probe_strain:g}; half "
                    "of it checks linearity)")
-    p.add_argument("--elastic-fraction", type=float, default=d.elastic_fraction,
+    p.add_argument("--elastic-fraction", type=T.checked(Real(gt=0.0, lt=1.0), key="elastic_fraction"),
+                   default=d.elastic_fraction,
                    help="linear part (mu held, and the fit): the stages before q exceeds this "
                    f"fraction of the peak (default {d.elastic_fraction})")
     p.add_argument("--elastic-range", choices=("hold", "raw"), default=d.elastic_range,
@@ -57,11 +67,11 @@ def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None
                    f"(hold) or the DEM's from the first stage (raw) (default {d.elastic_range})")
     p.add_argument("--drive", choices=("local", "global"), default=d.drive,
                    help=f"PIV look-up by the point's or the sample's gamma (default {d.drive})")
-    p.add_argument("--smooth", type=int, default=d.smooth,
+    p.add_argument("--smooth", type=T.odd_positive_int, default=d.smooth,
                    help=f"beta smoothing window, odd number of stages (default {d.smooth}: none)")
-    p.add_argument("--steps-per-stage", type=int, default=d.steps_per_stage,
+    p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
                    help=f"continuum load steps per DEM stage (default {d.steps_per_stage})")
-    p.add_argument("--linear-solver", default=d.linear_solver, help=f"(default {d.linear_solver})")
+    p.add_argument("--linear-solver", default=d.linear_solver, choices=("mumps", "gamg", "hypre", "auto"), help=f"(default {d.linear_solver})")
     p.add_argument("--xdmf", action="store_true", help="also write cells_C/fields.xdmf")
 
 
@@ -96,17 +106,34 @@ def report_dem(summary: dict, out) -> None:
           f"({summary['wall_time_s']['total']:.0f} s on {summary['ranks']} rank(s))")
 
 
+def _checked(make, args):
+    """A workflow configuration from the options; a refused value is bad input."""
+    try:
+        return make(args)
+    except InputError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise InputError(str(exc)) from None
+
+
+def dem_demo(args) -> dict:
+    """The DEM demo into ``args.out``, written as a unit; returns its summary."""
+    from mpi4py import MPI
+
+    from granular_ms.staging import staged
+    from granular_ms.workflows import dem_multiscale
+
+    comm = MPI.COMM_WORLD
+    cfg = _checked(dem_config, args)
+    # the DEM run in OUT/dem is a cache: the new result starts from it
+    with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
+        return dem_multiscale.run(stage, cfg, comm)
+
+
 def run_dem(args) -> int:
     from mpi4py import MPI
 
-    from granular_ms.workflows import dem_multiscale
-
-    try:
-        cfg = dem_config(args)
-    except ValueError as exc:
-        log.error("%s", exc)
-        return 2
-    summary = dem_multiscale.run(args.out, cfg)
+    summary = dem_demo(args)
     if MPI.COMM_WORLD.rank == 0:
         report_dem(summary, args.out)
     return 0
@@ -125,44 +152,45 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--mesh", choices=("cylinder", "dic-bricks"), default=d.mesh,
                    help="FE mesh: the gmsh cylinder, or trilinear bricks whose nodes are the DIC "
                    f"element centroids (the paper's Fig. 9) (default {d.mesh})")
-    p.add_argument("--mesh-size", type=float, default=d.mesh_size,
+    p.add_argument("--mesh-size", type=T.length, default=d.mesh_size,
                    help="element size of the gmsh cylinder, m (default: the specimen's diameter "
                    f"/ {d.mesh_divisions:g})")
-    p.add_argument("--mesh-divisions", type=float, default=d.mesh_divisions,
+    p.add_argument("--mesh-divisions", type=T.checked(Real(ge=1.0, le=1000.0), key="mesh_divisions"),
+                   default=d.mesh_divisions,
                    help=f"element size = diameter / this when --mesh-size is not given (default {d.mesh_divisions:g})")
     p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
                    help=f"cylinder elements (default {d.cell})")
-    p.add_argument("--steps-per-stage", type=int, default=d.steps_per_stage,
+    p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
                    help=f"continuum load steps per DIC stage (default {d.steps_per_stage})")
-    p.add_argument("--threshold", type=float, default=d.threshold,
+    p.add_argument("--threshold", type=T.positive_float, default=d.threshold,
                    help=f"band: accumulated eps_s above this (default {d.threshold})")
-    p.add_argument("--poisson", type=float, default=d.poisson,
+    p.add_argument("--poisson", type=T.poisson, default=d.poisson,
                    help="assume this Poisson's ratio (default: G and K measured on the elastic "
                    "stages with the DIC)")
-    p.add_argument("--central", type=float, metavar="F", default=d.central,
+    p.add_argument("--central", type=T.unit_fraction, metavar="F", default=d.central,
                    help="band beta: average over the band elements in the central region "
                    "(fraction F of radius and height); the band itself spans the specimen")
-    p.add_argument("--elastic-stages", type=int, default=d.elastic_stages,
+    p.add_argument("--elastic-stages", type=T.non_negative_int, default=d.elastic_stages,
                    help="impose the elastic stages 1..N (default: those whose global DIC "
                    "dilatancy stays at stage 1's)")
     p.add_argument("--drive", choices=("sample", "measured-region"), default=d.drive,
                    help="PIV look-up by the accumulated gamma of the whole model or of the region "
                    f"the DIC measures (default {d.drive})")
-    p.add_argument("--mu-cv", type=float, default=d.mu_cv,
+    p.add_argument("--mu-cv", type=T.friction, default=d.mu_cv,
                    help="impose mu_cv (default: found by --mu-cv-rule)")
     p.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"), default=d.mu_cv_rule,
                    help="mu_cv from -q/p - beta of the homogeneous plastic stages, or -q/p at the "
                    f"end of the elastic stages (the paper's) (default {d.mu_cv_rule})")
-    p.add_argument("--voxel-size", type=float, default=d.voxel_size,
+    p.add_argument("--voxel-size", type=T.length, default=d.voxel_size,
                    help="m per voxel of spam / TomoWarp2 fields (default: dic.json)")
     p.add_argument("--displacements", choices=("incremental", "total"), default=d.displacements,
                    help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
-    p.add_argument("--confining", type=float, default=d.confining,
+    p.add_argument("--confining", type=T.stress, default=d.confining,
                    help="confining pressure, Pa (default: dic.json)")
-    p.add_argument("--spacing", type=int, default=d.spacing,
+    p.add_argument("--spacing", type=T.positive_int, default=d.spacing,
                    help=f"manufactured data: DIC node spacing, voxels (default {d.spacing})")
-    p.add_argument("--seed", type=int, default=d.seed, help=f"manufactured data: seed (default {d.seed})")
-    p.add_argument("--linear-solver", default=d.linear_solver, help=f"(default {d.linear_solver})")
+    p.add_argument("--seed", type=T.non_negative_int, default=d.seed, help=f"manufactured data: seed (default {d.seed})")
+    p.add_argument("--linear-solver", default=d.linear_solver, choices=("mumps", "gamg", "hypre", "auto"), help=f"(default {d.linear_solver})")
 
 
 def experiment_config(args):
@@ -200,22 +228,54 @@ def report_experiment(summary: dict, out) -> None:
           f"{summary['ranks']} rank(s))")
 
 
+def experiment_demo(args) -> dict:
+    """The experiment demo into ``args.out``, written as a unit; returns its summary."""
+    from mpi4py import MPI
+
+    from granular_ms.staging import staged
+    from granular_ms.workflows import experiment_multiscale
+
+    comm = MPI.COMM_WORLD
+    cfg = _checked(experiment_config, args)
+    # the manufactured data set in OUT/data is a cache: the new result starts from it
+    carry = (DATA_CACHE,) if cfg.data is None else ()
+    inputs = (cfg.data,) if cfg.data is not None else ()
+    with staged(args.out, comm=comm, carry=carry, inputs=inputs) as stage:
+        summary = experiment_multiscale.run(stage, cfg, comm)
+        if cfg.data is None:
+            summary = _data_moved(summary, stage, args.out, comm)
+    return summary
+
+
 def run_experiment(args) -> int:
     from mpi4py import MPI
 
-    from granular_ms.dic.errors import DicError
-    from granular_ms.workflows import experiment_multiscale
-
-    try:
-        cfg = experiment_config(args)
-        summary = experiment_multiscale.run(args.out, cfg)
-    except (DicError, ValueError) as exc:
-        if MPI.COMM_WORLD.rank == 0:
-            log.error("%s", exc)
-        return 1
+    summary = experiment_demo(args)
     if MPI.COMM_WORLD.rank == 0:
         report_experiment(summary, args.out)
     return 0
+
+
+def _data_moved(summary: dict, stage, out, comm) -> dict:
+    """``summary.json`` names the cached data set where it will be once the result is in place."""
+    import json
+    from pathlib import Path
+
+    from granular_ms.atomic import atomic_write
+
+    summary = {**summary, "data": str(Path(out) / DATA_CACHE)}
+    if comm.rank == 0:
+        text = json.dumps(summary, indent=2, default=_plain) + "\n"
+        atomic_write(Path(stage) / "summary.json", lambda fh: fh.write(text), text=True)
+    return summary
+
+
+def _plain(x):
+    import numpy as np
+
+    if isinstance(x, (np.generic, np.ndarray)):
+        return x.tolist()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
 def register(sub) -> None:

@@ -44,6 +44,8 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
 
 
 def register(sub) -> None:
+    from granular_ms.commands import types as T
+
     p = sub.add_parser("dic", help="3D-DIC experiments: manufactured data sets and their analysis",
                        description=__doc__.split("\n\n")[0])
     dsub = p.add_subparsers(dest="dic_command", metavar="ACTION")
@@ -57,34 +59,34 @@ def register(sub) -> None:
 
     d = Spec()
     s.add_argument("out", type=Path, metavar="OUT", help="output directory")
-    s.add_argument("--diameter", type=float, default=d.diameter, help=f"m (default {d.diameter})")
-    s.add_argument("--height", type=float, default=d.height, help=f"m (default {d.height})")
-    s.add_argument("--voxel-size", type=float, default=d.voxel_size, help=f"m (default {d.voxel_size})")
-    s.add_argument("--spacing", type=int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
-    s.add_argument("--confining", type=float, default=d.confining, help=f"Pa (default {d.confining:g})")
-    s.add_argument("--young", type=float, default=d.young, help=f"Pa (default {d.young:g})")
-    s.add_argument("--poisson", type=float, default=d.poisson, help=f"(default {d.poisson})")
-    s.add_argument("--mu-cv", type=float, default=d.mu_cv, help=f"(default {d.mu_cv})")
-    s.add_argument("--elastic-stages", type=int, default=d.elastic_stages)
-    s.add_argument("--hardening-stages", type=int, default=d.hardening_stages)
-    s.add_argument("--hardening-increment", type=float, default=d.hardening_increment,
+    s.add_argument("--diameter", type=T.length, default=d.diameter, help=f"m (default {d.diameter})")
+    s.add_argument("--height", type=T.length, default=d.height, help=f"m (default {d.height})")
+    s.add_argument("--voxel-size", type=T.length, default=d.voxel_size, help=f"m (default {d.voxel_size})")
+    s.add_argument("--spacing", type=T.positive_int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
+    s.add_argument("--confining", type=T.stress, default=d.confining, help=f"Pa (default {d.confining:g})")
+    s.add_argument("--young", type=T.modulus, default=d.young, help=f"Pa (default {d.young:g})")
+    s.add_argument("--poisson", type=T.poisson, default=d.poisson, help=f"(default {d.poisson})")
+    s.add_argument("--mu-cv", type=T.friction, default=d.mu_cv, help=f"(default {d.mu_cv})")
+    s.add_argument("--elastic-stages", type=T.positive_int, default=d.elastic_stages)
+    s.add_argument("--hardening-stages", type=T.non_negative_int, default=d.hardening_stages)
+    s.add_argument("--hardening-increment", type=T.negative_float, default=d.hardening_increment,
                    help=f"axial strain per homogeneous plastic stage, < 0 (default {d.hardening_increment})")
-    s.add_argument("--band-stages", type=int, default=d.band_stages,
+    s.add_argument("--band-stages", type=T.positive_int, default=d.band_stages,
                    help=f"localised stages, the last at critical state (default {d.band_stages})")
-    s.add_argument("--band-increment", type=float, default=d.band_increment,
+    s.add_argument("--band-increment", type=T.positive_float, default=d.band_increment,
                    help=f"band deviatoric strain per localised stage (default {d.band_increment})")
-    s.add_argument("--band-dip", type=float, default=d.band_dip, help=f"degrees (default {d.band_dip})")
-    s.add_argument("--band-azimuth", type=float, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
-    s.add_argument("--band-thickness", type=float, default=d.band_thickness, help=f"m (default {d.band_thickness})")
+    s.add_argument("--band-dip", type=T.degrees, default=d.band_dip, help=f"degrees (default {d.band_dip})")
+    s.add_argument("--band-azimuth", type=T.degrees, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
+    s.add_argument("--band-thickness", type=T.length, default=d.band_thickness, help=f"m (default {d.band_thickness})")
     s.add_argument("--beta-curve", type=str, default=None, metavar="G:B,G:B,...",
                    help="prescribed beta(gamma) table (default "
                    + ",".join(f"{g:g}:{b:g}" for g, b in zip(d.beta_gamma, d.beta_values)) + ")")
-    s.add_argument("--noise", type=float, default=d.noise, help=f"voxels (default {d.noise})")
-    s.add_argument("--bad-nodes", type=int, default=d.bad_nodes, help=f"(default {d.bad_nodes})")
-    s.add_argument("--spurious", type=float, default=d.spurious,
+    s.add_argument("--noise", type=T.non_negative_float, default=d.noise, help=f"voxels (default {d.noise})")
+    s.add_argument("--bad-nodes", type=T.non_negative_int, default=d.bad_nodes, help=f"(default {d.bad_nodes})")
+    s.add_argument("--spurious", type=T.non_negative_float, default=d.spurious,
                    help=f"boundary garbage amplitude, voxels (default {d.spurious})")
     s.add_argument("--total", action="store_true", help="write total instead of incremental fields")
-    s.add_argument("--seed", type=int, default=d.seed)
+    s.add_argument("--seed", type=T.non_negative_int, default=d.seed)
     s.add_argument("--force", action="store_true", help="replace the stage files of an existing data set in OUT")
     s.set_defaults(func=run_synthesize)
 
@@ -99,38 +101,38 @@ def register(sub) -> None:
     a.add_argument("--displacements", choices=("incremental", "total"),
                    help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
     a.add_argument("--format", choices=("spam", "tomowarp2", "csv"), help="default: from each header")
-    a.add_argument("--voxel-size", type=float, help="m per voxel (spam, TomoWarp2)")
-    a.add_argument("--confining", type=float, help="confining pressure, Pa (magnitude)")
-    a.add_argument("--min-status", type=float, help="spam: good nodes have returnStatus >= this")
-    a.add_argument("--min-cc", type=float, help="minimum pixel-search / TomoWarp2 correlation")
+    a.add_argument("--voxel-size", type=T.length, help="m per voxel (spam, TomoWarp2)")
+    a.add_argument("--confining", type=T.stress, help="confining pressure, Pa (magnitude)")
+    a.add_argument("--min-status", type=T.finite_float, help="spam: good nodes have returnStatus >= this")
+    a.add_argument("--min-cc", type=T.finite_float, help="minimum pixel-search / TomoWarp2 correlation")
     a.add_argument("--specimen", type=lambda t: _floats(t, 5, "--specimen"),
                    metavar="CX,CY,R,ZBOT,ZTOP", help="specimen geometry in the DIC frame, m "
                    "(default: estimated from the good nodes)")
-    a.add_argument("--margin", type=float, help="crop elements with a node within this distance "
+    a.add_argument("--margin", type=T.non_negative_float, help="crop elements with a node within this distance "
                    "of the platens or membrane, m (default: one node spacing)")
-    a.add_argument("--threshold", type=float, default=0.15,
+    a.add_argument("--threshold", type=T.positive_float, default=0.15,
                    help="band: accumulated eps_s above this (default 0.15, the paper's)")
-    a.add_argument("--central", type=float, metavar="F",
+    a.add_argument("--central", type=T.unit_fraction, metavar="F",
                    help="band: look only in the central region (fraction F of radius and height)")
     a.add_argument("--average", choices=("median", "volume"), default="median",
                    help="region beta from the element median (default) or the volume-average increment")
-    a.add_argument("--poisson", type=float, default=None,
+    a.add_argument("--poisson", type=T.poisson, default=None,
                    help="assume this Poisson's ratio (default: G and K measured on the elastic "
                    "stages with the DIC strain)")
-    a.add_argument("--dilatancy-tolerance", type=float, default=0.05,
+    a.add_argument("--dilatancy-tolerance", type=T.positive_float, default=0.05,
                    help="elastic stages: their global DIC dilatancy stays within this of stage "
                    "1's (default 0.05)")
     a.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"),
                    default="stress-dilatancy",
                    help="mu_cv from -q/p - beta of the homogeneous plastic stages (default) or "
                    "-q/p at the end of the elastic stages (the paper's)")
-    a.add_argument("--plastic-fraction", type=float, default=0.5,
+    a.add_argument("--plastic-fraction", type=T.open_fraction, default=0.5,
                    help="elastic stages without DIC strains: those whose axial strain increment "
                    "the elastic line explains but for less than this fraction (default 0.5)")
-    a.add_argument("--mu-cv", type=float, help="impose mu_cv instead of -q/p at the end of the "
+    a.add_argument("--mu-cv", type=T.friction, help="impose mu_cv instead of -q/p at the end of the "
                    "elastic stages")
-    a.add_argument("--elastic-stages", type=int, help="impose the elastic stages 1..N")
-    a.add_argument("--critical-stage", type=int, help="first critical-state stage (default: the last; 0: none)")
+    a.add_argument("--elastic-stages", type=T.non_negative_int, help="impose the elastic stages 1..N")
+    a.add_argument("--critical-stage", type=T.non_negative_int, help="first critical-state stage (default: the last; 0: none)")
     a.add_argument("--no-xdmf", action="store_true", help="do not write strain_fields.xdmf")
     a.add_argument("--no-plot", action="store_true", help="do not write dic.png")
     a.set_defaults(func=run_analyse)
@@ -147,90 +149,48 @@ def _beta_curve(text: str):
 
 
 def run_synthesize(args) -> int:
+    from granular_ms.dic.dataset import STAGE_PREFIX
     from granular_ms.dic.synthesize import Spec, synthesize
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import on_root, world
 
-    try:
-        extra = {}
-        if args.beta_curve:
-            extra["beta_gamma"], extra["beta_values"] = _beta_curve(args.beta_curve)
-        spec = Spec(diameter=args.diameter, height=args.height, voxel_size=args.voxel_size,
-                    spacing=args.spacing, confining=args.confining, young=args.young,
-                    poisson=args.poisson, mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
-                    hardening_stages=args.hardening_stages,
-                    hardening_increment=args.hardening_increment, band_stages=args.band_stages,
-                    band_increment=args.band_increment, band_dip=args.band_dip,
-                    band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
-                    noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
-                    displacements="total" if args.total else "incremental", seed=args.seed, **extra)
-        truth = synthesize(args.out, spec, overwrite=args.force)
-    except DicError as exc:
-        log.error("%s", exc)
-        return 1
-    print(f"manufactured data set: {len(truth['files'])} stages, {truth['nodes']['total']} nodes, "
-          f"peak stage {truth['peak_stage']}, mu_cv {truth['mu_cv']}, G {truth['shear_modulus']:.4g} Pa; "
-          f"written to {args.out}/ (answer in {args.out}/truth.json)")
+    extra = {}
+    if args.beta_curve:
+        extra["beta_gamma"], extra["beta_values"] = _beta_curve(args.beta_curve)
+    spec = Spec(diameter=args.diameter, height=args.height, voxel_size=args.voxel_size,
+                spacing=args.spacing, confining=args.confining, young=args.young,
+                poisson=args.poisson, mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
+                hardening_stages=args.hardening_stages,
+                hardening_increment=args.hardening_increment, band_stages=args.band_stages,
+                band_increment=args.band_increment, band_dip=args.band_dip,
+                band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
+                noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
+                displacements="total" if args.total else "incremental", seed=args.seed, **extra)
+    out: Path = args.out
+    old = sorted(out.glob(f"{STAGE_PREFIX}*")) if out.is_dir() else []
+    if old and not args.force:
+        raise DicError(f"{out}: already holds stage files ({old[0].name}, ...); choose an empty "
+                       "directory, or --force to replace the data set")
+    comm = world()
+    with staged(out, comm=comm, option="OUT") as stage:
+        truth = on_root(comm, lambda: synthesize(stage, spec), "writing the data set")
+    if comm is None or comm.rank == 0:
+        print(f"manufactured data set: {len(truth['files'])} stages, {truth['nodes']['total']} nodes, "
+              f"peak stage {truth['peak_stage']}, mu_cv {truth['mu_cv']}, G {truth['shear_modulus']:.4g} Pa; "
+              f"written to {out}/ (answer in {out}/truth.json)")
     return 0
 
 
 def run_analyse(args) -> int:
-    try:
-        from mpi4py import MPI
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import world
 
-        comm = MPI.COMM_WORLD
-    except ImportError:  # pragma: no cover - the pure analysis does not need MPI
-        comm = None
+    comm = world()
     rank = comm.rank if comm is not None else 0
-    try:
-        written = _analyse(args, comm, rank)
-    except DicError as exc:
-        if rank == 0:
-            log.error("%s", exc)
-        return 1
-    if rank == 0:
-        for path in written:
-            print(f"wrote {path}")
-    return 0
-
-
-def _analyse(args, comm, rank):
-    from granular_ms.dic import output
-    from granular_ms.dic.analysis import analyse_dataset
-    from granular_ms.dic.dataset import open_dataset
-    from granular_ms.dic.grid import Specimen
-
-    dataset = open_dataset(args.dir, displacements=args.displacements, voxel_size=args.voxel_size,
-                           confining=args.confining, format=args.format,
-                           min_status=args.min_status, min_cc=args.min_cc)
-    specimen = None
-    if args.specimen is not None:
-        cx, cy, r, zb, zt = args.specimen
-        specimen = Specimen((cx, cy), r, zb, zt)
-    a = analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
-                        central=args.central, confining=args.confining, poisson=args.poisson,
-                        plastic_fraction=args.plastic_fraction,
-                        dilatancy_tolerance=args.dilatancy_tolerance, mu_cv_rule=args.mu_cv_rule,
-                        mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
-                        critical_stage=args.critical_stage, average=args.average)
-    out: Path = args.out
-    written = []
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        written += output.write_all(out, a)
-        if not args.no_plot:
-            from granular_ms.dic.figures import plot_analysis
-
-            written.append(plot_analysis(a, out / "dic.png", title=f"DIC analysis of {args.dir}"))
-    if comm is not None:
-        comm.Barrier()
-    if not args.no_xdmf:
-        try:
-            import dolfinx  # noqa: F401
-        except ImportError:
-            log.warning("dolfinx is not installed: strain_fields.xdmf not written")
-        else:
-            from granular_ms.dic.xdmf import write_strain_fields
-
-            written.append(write_strain_fields(out / "strain_fields.xdmf", a, comm))
+    # the files of a run go to --out together, or not at all (no mix with an older analysis)
+    with staged(args.out, comm=comm, inputs=[args.dir]) as stage:
+        a = _analyse(args)
+        written = _write(args, a, stage, comm)
     if rank == 0:
         c = a.calibration
         print(f"{a.num_stages} stages, {len(a.elements)} elements kept "
@@ -244,4 +204,53 @@ def _analyse(args, comm, rank):
         print(f"band: {a.split_reason()}")
         for w in a.warnings:
             print(f"WARNING: {w}")
+        for name in written:
+            print(f"wrote {args.out / name}")
+    return 0
+
+
+def _analyse(args):
+    from granular_ms.dic.analysis import analyse_dataset
+    from granular_ms.dic.dataset import open_dataset
+    from granular_ms.dic.grid import Specimen
+
+    dataset = open_dataset(args.dir, displacements=args.displacements, voxel_size=args.voxel_size,
+                           confining=args.confining, format=args.format,
+                           min_status=args.min_status, min_cc=args.min_cc)
+    specimen = None
+    if args.specimen is not None:
+        cx, cy, r, zb, zt = args.specimen
+        specimen = Specimen((cx, cy), r, zb, zt)
+    return analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
+                           central=args.central, confining=args.confining, poisson=args.poisson,
+                           plastic_fraction=args.plastic_fraction,
+                           dilatancy_tolerance=args.dilatancy_tolerance, mu_cv_rule=args.mu_cv_rule,
+                           mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
+                           critical_stage=args.critical_stage, average=args.average)
+
+
+def _write(args, a, stage: Path, comm) -> list[str]:
+    """The analysis' files into ``stage``: tables and figure on rank 0, XDMF collectively."""
+    from granular_ms.dic import output
+    from granular_ms.workflows.parallel import on_root
+
+    def tables() -> list[str]:
+        written = output.write_all(stage, a)
+        if not args.no_plot:
+            from granular_ms.dic.figures import plot_analysis
+
+            written.append(plot_analysis(a, stage / "dic.png", title=f"DIC analysis of {args.dir}"))
+        return [Path(p).name for p in written]
+
+    written = on_root(comm, tables, "writing the analysis")
+    if not args.no_xdmf:
+        try:
+            import dolfinx  # noqa: F401
+        except ImportError:
+            log.warning("dolfinx is not installed: strain_fields.xdmf not written")
+        else:
+            from granular_ms.dic.xdmf import write_strain_fields
+
+            write_strain_fields(stage / "strain_fields.xdmf", a, comm)
+            written.append("strain_fields.xdmf")
     return written

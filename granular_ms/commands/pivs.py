@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
-from granular_ms.micro.cells import CellError
+from granular_ms.commands import types as T
 from granular_ms.micro.history import GLOBAL, INCREMENTS, piv_histories
 from granular_ms.micro.snapshot import Snapshot, SnapshotError, load_snapshots
 from granular_ms.pivs import PivError, elastic_constants, save_histories, write_csv
@@ -84,7 +84,7 @@ def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
                    "from the contact normals, one box face per mesh")
     g.add_argument("--dump-units", choices=("si", "cgs"), default="si",
                    help="LIGGGHTS unit style of the run (default si)")
-    g.add_argument("--timestep-size", type=float, metavar="DT",
+    g.add_argument("--timestep-size", type=T.positive_float, metavar="DT",
                    help="LIGGGHTS time step, s (fills the snapshot times)")
 
 
@@ -117,38 +117,47 @@ def register(sub) -> None:
                    help="unit cells: octants (default), grid:NX,NY,NZ or labels:FILE "
                    "(lines 'id label')")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
-    p.add_argument("--reference", type=int, metavar="STAGE",
+    p.add_argument("--reference", type=T.non_negative_int, metavar="STAGE",
                    help="reference stage (cell membership, hull geometry, zero strain); "
                    "default: the first stage")
     p.add_argument("--increments", choices=INCREMENTS, default="reference",
                    help="hull configuration for strain increments (default: reference, small "
                    "strain)")
-    p.add_argument("--mu-cv", type=float, metavar="MU",
+    p.add_argument("--mu-cv", type=T.friction, metavar="MU",
                    help="use the stress-dilatancy relation μ = β + MU (2.16) instead of -q/p")
-    p.add_argument("--smooth", type=int, default=1, metavar="W",
+    p.add_argument("--smooth", type=T.odd_positive_int, default=1, metavar="W",
                    help="smooth β over W increments (odd; default 1 = none), see "
                    "PivHistory.smoothed")
     p.add_argument("--smooth-mu", action="store_true",
                    help="also smooth μ from stress (moving average over W stages)")
-    p.add_argument("--elastic-below", type=float, metavar="Q",
+    p.add_argument("--elastic-below", type=T.stress, metavar="Q",
                    help="calibrate K and G on the stages with q <= Q Pa; writes elastic.json")
     p.add_argument("--no-plot", action="store_true", help="do not write pivs.png")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        return _run(args)
-    except (SnapshotError, CellError, PivError) as exc:
-        log.error("%s", exc)
-        return 1
+    from granular_ms.staging import staged
+    from granular_ms.workflows.parallel import on_root, world
+
+    comm = world()
+    with staged(args.out, comm=comm, inputs=args.snapshots or ()) as stage:
+        lines = on_root(comm, lambda: _run(args, stage), "the PIV extraction")
+    if comm is None or comm.rank == 0:
+        print("\n".join(lines))
+    return 0
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, out: Path) -> list[str]:
+    """Compute, then write into ``out`` (the staging directory); returns the report lines."""
     if args.source != "snapshots" and args.snapshots:
         raise SnapshotError(f"SNAPSHOTS are read only with --from snapshots, not with --from "
                             f"{args.source}")
     snaps = SOURCES[args.source].load(args)
+    if len(snaps) < 2:  # β = Δε_v/Δε_s needs an increment: one stage would give β = NaN
+        where = ", ".join(str(s) for s in (args.snapshots or args.atoms or [])) or args.source
+        raise SnapshotError(f"{where}: {len(snaps)} stage(s); PIVs need at least 2 (a reference "
+                            "and one more), since beta is a ratio of strain increments")
     histories = piv_histories(snaps, args.cells, reference_stage=args.reference,
                               increments=args.increments, mu_cv=args.mu_cv)
     if args.mu_cv is None and not histories[GLOBAL].has_stress:
@@ -166,8 +175,6 @@ def _run(args: argparse.Namespace) -> int:
         extra = {key: {"timestep": np.array([step_of[int(k)] for k in h.stage], dtype=np.int64)}
                  for key, h in histories.items()}
 
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
     written = [save_histories(out / "pivs.npz", histories)]
     for key, h in histories.items():
         written.append(write_csv(out / f"{key}.csv", h, extra.get(key)))
@@ -180,13 +187,11 @@ def _run(args: argparse.Namespace) -> int:
         written.append(plot_pivs(histories, out / "pivs.png",
                                  title=f"PIVs: {len(histories) - 1} cells ({args.cells})"))
     g = histories[GLOBAL]
-    print(f"{len(histories) - 1} cells, {g.num_stages} stages "
-          f"({int(g.stage[0])}..{int(g.stage[-1])}); global at the last stage: "
-          f"γ = {g.gamma[-1]:.4g}, ε_v = {g.eps_v[-1]:.4g}, μ = {g.mu[-1]:.4g}, "
-          f"β = {g.beta[-1]:.4g}")
-    for path in written:
-        print(f"wrote {path}")
-    return 0
+    lines = [f"{len(histories) - 1} cells, {g.num_stages} stages "
+             f"({int(g.stage[0])}..{int(g.stage[-1])}); global at the last stage: "
+             f"γ = {g.gamma[-1]:.4g}, ε_v = {g.eps_v[-1]:.4g}, μ = {g.mu[-1]:.4g}, "
+             f"β = {g.beta[-1]:.4g}"]
+    return lines + [f"wrote {args.out / Path(path).name}" for path in written]
 
 
 def _elastic(history, q_max: float) -> dict:

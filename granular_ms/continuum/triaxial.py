@@ -27,12 +27,14 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
-from granular_ms import tensors
+from granular_ms import config_keys, tensors
 from granular_ms.continuum import compat, drucker_prager, linear_solver
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
-from granular_ms.errors import ComputationError
-from granular_ms.providers.base import PIVField, PointQuery
+from granular_ms.errors import ComputationError, GranularMSError, InputError
+from granular_ms.providers.base import (PIVField, PointQuery, ProviderError, answer_problem,
+                                       provider_label, renamed)
+from granular_ms.validation import check_fields
 
 logger = logging.getLogger(__name__)
 
@@ -51,10 +53,7 @@ class Material:
     poisson: float = 0.3
 
     def __post_init__(self):
-        if not self.shear_modulus > 0:
-            raise ValueError(f"[material] shear_modulus must be > 0 Pa, found {self.shear_modulus!r}")
-        if not -1.0 < self.poisson < 0.5:
-            raise ValueError(f"[material] poisson must lie in (-1, 0.5), found {self.poisson!r}")
+        check_fields(self, config_keys.MATERIAL, "material")
 
     @property
     def bulk_modulus(self) -> float:
@@ -78,20 +77,12 @@ class Loading:
     schedule: tuple | None = None
 
     def __post_init__(self):
-        if not self.confining >= 0:
-            raise ValueError(f"[loading] confining must be >= 0 Pa (a magnitude), found {self.confining!r}")
-        if not self.axial_strain > 0:
-            raise ValueError(f"[loading] axial_strain must be > 0 (a magnitude), found {self.axial_strain!r}")
-        if int(self.steps) != self.steps or self.steps < 1:
-            raise ValueError(f"[loading] steps must be a positive integer, found {self.steps!r}")
-        if self.platens not in PLATENS:
-            raise ValueError(f"[loading] platens must be one of {PLATENS}, found {self.platens!r}")
+        check_fields(self, config_keys.LOADING, "loading")
         if self.schedule is not None:
             sched = tuple(float(v) for v in self.schedule)
             object.__setattr__(self, "schedule", sched)
-            if len(sched) != self.steps or not all(b > a for a, b in zip((0.0,) + sched, sched)) \
-                    or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
-                raise ValueError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
+            if len(sched) != self.steps or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
+                raise InputError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
                                  f"ending at axial_strain = {self.axial_strain!r}, found {list(sched)}")
 
     def axial_strains(self) -> np.ndarray:
@@ -113,10 +104,7 @@ class SolverOptions:
     displacement_degree: int | None = None  # default: 1 on hexahedra, 2 on tetrahedra
 
     def __post_init__(self):
-        if self.linear not in linear_solver.LINEAR_SOLVERS:
-            raise ValueError(f"[solver] linear must be one of {linear_solver.LINEAR_SOLVERS}, found {self.linear!r}")
-        if self.tangent not in drucker_prager.TANGENTS:
-            raise ValueError(f"[solver] tangent must be one of {drucker_prager.TANGENTS}, found {self.tangent!r}")
+        check_fields(self, config_keys.SOLVER, "solver")
 
 
 @dataclass
@@ -356,11 +344,20 @@ class TriaxialSolver:
                           self.global_gamma, stage, self._bounds)
 
     def update_pivs(self, stage: int) -> None:
-        mu, beta = self.field(self.query(stage))
+        try:
+            mu, beta = self.field(self.query(stage))
+        except GranularMSError as exc:  # the provider's data: say which provider
+            raise renamed(exc, provider_label(self.field)) from None
         mu, beta = np.asarray(mu, float), np.asarray(beta, float)
         if mu.shape != (self.points.n,) or beta.shape != (self.points.n,):
             raise ValueError(f"PIV field {type(self.field).__name__} returned shapes {mu.shape}, {beta.shape}; "
                              f"expected ({self.points.n},) each")
+        # checked on every rank, agreed on, so that a bad answer on one rank stops them all
+        problem = answer_problem(self.field, mu, beta, stage, self.material.shear_modulus,
+                                 self.material.bulk_modulus)
+        problem = next((p for p in self.comm.allgather(problem) if p), None)
+        if problem:
+            raise ProviderError(problem)
         self.mu, self.beta = mu, beta
 
     # ------------------------------------------------------------------ the program

@@ -27,21 +27,32 @@ steps to a given strain is ``∝ sqrt(κ) / I`` whatever ``ρ``). Cundall's loca
 (``-α |F| sign(v)``, α = ``local_damping_shear`` while shearing) removes kinetic energy without
 a viscous drag. Every block records the measured inertial number (largest wall strain rate)
 and the unbalanced-force ratio (mean resultant force per particle / mean contact force); the
-run reports their extremes.
+run reports their extremes, and ``quasi_static`` is false (with a warning) when, while
+shearing, the inertial number exceeded :data:`QUASI_STATIC_INERTIAL` or the unbalanced-force
+ratio :data:`QUASI_STATIC_UNBALANCED`.
+
+**Degenerate samples** are refused: fewer than
+:data:`~granular_ms.config_keys.MIN_PARTICLES` spheres (by the configuration), and a
+consolidated packing whose mean coordination is below :data:`MIN_COORDINATION`
+(:class:`~granular_ms.errors.ComputationError`).
 
 **Output** (directory ``out``): ``snapshot_NNNN.npz`` (grain-scale format, stage 0 = start of
 shearing), ``history.csv`` (one row per block: step, time, phase, box, outward wall pushes (N), wall
 stresses (Pa), box strains ``eps_aa = L_a / L_a0 − 1`` and ``eps_v = V / V0 − 1`` (finite,
 from the walls; tension positive), ``p``, ``q``, ``μ``, unbalanced force, inertial number,
 coordination, solid fraction, kinetic energy),
-``checkpoint.npz`` (rewritten at every snapshot and every ``checkpoint_blocks`` blocks of
-consolidation) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_steps``,
+``checkpoint.npz`` (rewritten at every snapshot, every ``checkpoint_blocks`` blocks of
+consolidation, and at the first block end after ``checkpoint_seconds`` (an argument of
+:class:`TriaxialRun`, ``--checkpoint-every``, default 300) of wall time since the
+last one, whichever comes first) and ``run.json`` (``n_particles``, ``steps``, ``consolidation_steps``,
 ``shear_steps``, ``dt``, ``wall_time_s``, ``particle_steps_per_s`` = n × steps / wall time,
 ``peak_q`` (Pa), ``peak_mu``, ``axial_strain_at_peak_q``, ``final_mu``, ``final_eps_v``,
 ``max_inertial_number`` and ``max_unbalanced_force`` over the shearing blocks,
-``final_unbalanced_force``, the consolidated state, ``elastic_probe`` (K, G, E, ν, the
-increments, unbalanced forces and amplitudes of the probes; None without a probe), the contact
-law and the configuration). :meth:`TriaxialRun.resume` continues from the checkpoint and
+``final_unbalanced_force``, ``quasi_static`` and its limits, the consolidated state,
+``elastic_probe`` (K, G, E, ν, the increments, unbalanced forces and amplitudes of the probes;
+None without a probe), the contact law and the configuration). :meth:`TriaxialRun.resume`
+checks the checkpoint (a damaged, edited or NaN state is refused, naming the key) and continues
+from it; it
 gives bit-identical results: blocks are scheduled on absolute step numbers and the engine is
 serial (one rank), hence deterministic for a seed.
 """
@@ -59,20 +70,32 @@ from pathlib import Path
 
 import numpy as np
 
-from granular_ms import tensors
+from granular_ms import interrupts, tensors
 from granular_ms.atomic import atomic_write
-from granular_ms.dem.checkpoint import load_checkpoint, save_checkpoint
+from granular_ms.dem.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from granular_ms.dem.engine import Engine, stable_time_step
 from granular_ms.dem.packing import RadiusDistribution, loose_packing
 from granular_ms.dem.params import parameter_set
 from granular_ms.dem.snapshots import engine_snapshot
 from granular_ms.dem.walls import box_lengths, wall_areas, wall_pushes
+from granular_ms.errors import ComputationError, InputError
 
 log = logging.getLogger(__name__)
 
 LATERAL_WALLS = (0, 1, 2, 3)
 AXIAL_WALLS = (4, 5)
 CHECKPOINT = "checkpoint.npz"
+#: Wall time (s) after which a checkpoint is written at the next block end, whatever the steps.
+CHECKPOINT_SECONDS = 300.0
+#: Below this mean coordination (contacts per sphere, wall contacts included) a consolidated
+#: packing is not mechanically stable: isostatic packings of frictional spheres have 4 (d + 1)
+#: contacts per load-bearing sphere, frictionless ones 6 (2d), and even with 10–15 % rattlers
+#: counted as zero a stable packing keeps above 3.4 (Agnolin & Roux 2007).
+MIN_COORDINATION = 3.0
+#: Shearing is flagged as not quasi-static above these (inertial number: the quasi-static
+#: regime of dense granular flow is I < 1e-2, GDR MiDi 2004; unbalanced-force ratio: 5 %).
+QUASI_STATIC_INERTIAL = 1e-2
+QUASI_STATIC_UNBALANCED = 0.05
 HISTORY = "history.csv"
 RUN_JSON = "run.json"
 
@@ -112,18 +135,13 @@ class TriaxialConfig:
     probe_strain: float = 1.0e-4
 
     def __post_init__(self):
-        checks = {
-            "n_particles": self.n_particles >= 2, "confining": self.confining > 0,
-            "axial_strain": 0 <= self.axial_strain < 0.9, "inertial_number": self.inertial_number > 0,
-            "consolidation_inertial_number": self.consolidation_inertial_number > 0,
-            "snapshot_spacing": self.snapshot_spacing > 0, "block_steps": self.block_steps >= 1,
-            "dt_factor": 0 < self.dt_factor <= 0.5, "density": self.density > 0,
-            "servo_gain": 0 < self.servo_gain <= 1, "consolidation_friction": self.consolidation_friction >= 0,
-            "probe_strain": 0 <= self.probe_strain < 0.01,
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"TriaxialConfig: invalid {bad[0]} = {getattr(self, bad[0])!r}")
+        from granular_ms.config_keys import DEM_TRIAXIAL
+        from granular_ms.validation import check_fields
+
+        check_fields(self, DEM_TRIAXIAL, "dem triaxial")
+        if self.axial_strain > 0 and self.snapshot_spacing > self.axial_strain:
+            raise InputError(f"[dem triaxial] snapshot_spacing = {self.snapshot_spacing!r}: must be <= "
+                             f"axial_strain = {self.axial_strain!r} (no stage would be recorded)")
         RadiusDistribution(self.distribution, self.d50, self.spread)  # validates
 
     def to_dict(self) -> dict:
@@ -134,7 +152,7 @@ class TriaxialConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - names
         if unknown:
-            raise ValueError(f"TriaxialConfig: unknown field(s) {sorted(unknown)}")
+            raise InputError(f"[dem triaxial] {sorted(unknown)[0]}: unknown key; allowed: {', '.join(sorted(names))}")
         return cls(**d)
 
     def contact(self, local_damping: float = 0.0):
@@ -169,6 +187,75 @@ HISTORY_COLUMNS = (
 )
 
 
+PHASES = ("compaction", "friction", "shear", "done")
+
+
+def unstable_packing(engine: Engine) -> str | None:
+    """Why ``engine``'s packing is no sample to shear (mean coordination, wall contacts
+    included, below :data:`MIN_COORDINATION`), or None."""
+    coordination = engine.coordination_number(with_walls=True)
+    if coordination >= MIN_COORDINATION:
+        return None
+    return (f"the consolidated packing of {engine.n} spheres has a mean coordination of "
+            f"{coordination:.2f} contacts per sphere (walls included), below the "
+            f"{MIN_COORDINATION:g} of a mechanically stable packing: it is no sample to shear; "
+            "use more particles (1800 in the paper) or a denser consolidation")
+
+
+def _protocol_state(info: dict, arrays: dict, engine: Engine, where: str) -> dict:
+    """The protocol state of a checkpoint's ``info``, each key checked (type, range, shape)."""
+    import numbers
+
+    def need(key, ok, what):
+        if key not in info:
+            raise CheckpointError(f"{where}: missing key {key!r}")
+        if not ok(info[key]):
+            raise CheckpointError(f"{where}: key {key!r} must be {what}, found {info[key]!r:.80}")
+        return info[key]
+
+    def count(v):
+        return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= engine.step_count
+
+    def seconds(v):
+        return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+
+    def box(v):
+        return v is None or (isinstance(v, list) and np.shape(v) in ((3,), (6,))
+                             and all(isinstance(x, numbers.Real) and math.isfinite(x) for x in v))
+
+    state = {
+        "config": need("config", lambda v: isinstance(v, dict), "a table"),
+        "phase": need("phase", lambda v: v in PHASES, f"one of {', '.join(PHASES)}"),
+        "history": need("history", lambda v: isinstance(v, list) and all(isinstance(r, dict) for r in v),
+                        "a list of rows"),
+        "stage": need("stage", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+                      "an integer >= 0"),
+        "shear_start_step": need("shear_start_step", count, "a step number <= the engine's step count"),
+        "wall_time": need("wall_time", seconds, "a number of seconds >= 0"),
+        "kernel_time": need("kernel_time", seconds, "a number of seconds >= 0"),
+        "consolidation_steps": need("consolidation_steps", count, "a step number <= the engine's step count"),
+        "snapshots": need("snapshots", lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+                          "a list of file names"),
+        "_last_step": need("last_step", lambda v: v is None or count(v), "a step number or null"),
+    }
+    L0 = need("L0", box, "null or 3 finite lengths")
+    last_box = need("last_box", box, "null or 6 finite wall positions")
+    state["L0"] = None if L0 is None else np.array(L0, float)
+    state["_last_box"] = None if last_box is None else np.array(last_box, float)
+    if state["phase"] in ("shear", "done"):
+        if state["L0"] is None or "pos_ref" not in arrays:
+            raise CheckpointError(f"{where}: phase {state['phase']!r} needs key 'L0' and array 'extra/pos_ref'")
+        if arrays["pos_ref"].shape != (engine.n, 3):
+            raise CheckpointError(f"{where}: array 'extra/pos_ref' has shape {arrays['pos_ref'].shape}, "
+                                  f"expected ({engine.n}, 3)")
+    for i, row in enumerate(state["history"]):
+        for key, value in row.items():
+            if isinstance(value, float) and math.isinf(value):
+                raise CheckpointError(f"{where}: key 'history' row {i}: {key} is infinite")
+    state["pos_ref"] = arrays.get("pos_ref")
+    return state
+
+
 class TriaxialRun:
     """A configured triaxial test; :meth:`run` executes it (or what is left of it) and returns
     the summary that is also written to ``out/run.json``.
@@ -176,8 +263,11 @@ class TriaxialRun:
     Use :meth:`resume` to continue from ``out/checkpoint.npz``.
     """
 
-    def __init__(self, config: TriaxialConfig, out: str | Path | None = None, progress: bool = False):
+    def __init__(self, config: TriaxialConfig, out: str | Path | None = None, progress: bool = False,
+                 checkpoint_seconds: float = CHECKPOINT_SECONDS):
         self.config = config
+        self.checkpoint_seconds = checkpoint_seconds
+        self._checkpoint_time = time.monotonic()
         self.out = Path(out) if out is not None else None
         self.progress = progress
         self.engine: Engine | None = None
@@ -198,20 +288,28 @@ class TriaxialRun:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def resume(cls, out: str | Path, progress: bool = False) -> "TriaxialRun":
-        """Continue the run whose checkpoint is ``out/checkpoint.npz``."""
+    def resume(cls, out: str | Path, progress: bool = False,
+               checkpoint_seconds: float = CHECKPOINT_SECONDS) -> "TriaxialRun":
+        """Continue the run whose checkpoint is ``out/checkpoint.npz`` (checked first: a
+        damaged, edited or NaN state raises :class:`CheckpointError` naming the key)."""
         out = Path(out)
-        engine, info, arrays = load_checkpoint(out / CHECKPOINT)
-        run = cls(TriaxialConfig.from_dict(info["config"]), out, progress)
+        path = out / CHECKPOINT
+        engine, info, arrays = load_checkpoint(path)
+        state = _protocol_state(info, arrays, engine, f"checkpoint {path}")
+        try:
+            config = TriaxialConfig.from_dict(state.pop("config"))
+        except InputError as exc:
+            raise CheckpointError(f"checkpoint {path}: key 'config': {exc}") from None
+        except TypeError as exc:
+            raise CheckpointError(f"checkpoint {path}: key 'config' is malformed ({exc})") from None
+        if config.n_particles != engine.n:
+            raise CheckpointError(f"checkpoint {path}: key 'config': n_particles = {config.n_particles} "
+                                  f"but the engine holds {engine.n} particles")
+        run = cls(config, out, progress, checkpoint_seconds=checkpoint_seconds)
         run.engine = engine
-        for k in ("phase", "history", "stage", "shear_start_step", "wall_time", "kernel_time",
-                  "consolidation_steps", "snapshots"):
-            setattr(run, k, info[k])
-        run.L0 = None if info["L0"] is None else np.array(info["L0"])
-        run.pos_ref = arrays.get("pos_ref")
+        for k, v in state.items():
+            setattr(run, k, v)
         run.probe = info.get("probe")
-        run._last_box = np.array(info["last_box"]) if info["last_box"] is not None else None
-        run._last_step = info["last_step"]
         log.info("resuming %s at step %d (phase %s)", out, engine.step_count, run.phase)
         return run
 
@@ -284,6 +382,7 @@ class TriaxialRun:
     def _block(self, nsteps: int) -> dict:
         t0 = time.perf_counter()
         self.engine.run(nsteps)
+        interrupts.check()  # Ctrl-C stops the run here, between compiled blocks
         self.kernel_time += time.perf_counter() - t0
         row = self.measure()
         self.history.append(row)
@@ -292,7 +391,12 @@ class TriaxialRun:
     def run(self, stop_after_steps: int | None = None) -> dict:
         """Run to the end (or, if ``stop_after_steps`` is given, stop at the first block end at or
         after that step, write the checkpoint and return with ``completed`` false).
-        Returns the summary (also written to ``out/run.json``)."""
+        Returns the summary (also written to ``out/run.json``). Ctrl-C stops the run between
+        two blocks, never inside a kernel or while a file is written."""
+        with interrupts.deferred():
+            return self._run(stop_after_steps)
+
+    def _run(self, stop_after_steps: int | None) -> dict:
         t_start = time.perf_counter()
         wall_before = self.wall_time
         if self.engine is None:
@@ -332,11 +436,11 @@ class TriaxialRun:
                     self._start_shear(row)
                     break
             elif eng.step_count >= cfg.max_consolidation_steps:
-                raise RuntimeError(
+                raise ComputationError(
                     f"isotropic consolidation did not converge in {eng.step_count} steps "
                     f"(wall stress error {self._wall_errors().max():.3g}, unbalanced force "
                     f"{row['unbalanced']:.3g}); raise max_consolidation_steps or loosen the tolerances")
-            if self.out is not None and blocks % cfg.checkpoint_blocks == 0:
+            if self.out is not None and (blocks % cfg.checkpoint_blocks == 0 or self._checkpoint_due()):
                 self._checkpoint()
             if stop_after_steps is not None and eng.step_count >= stop_after_steps:
                 break
@@ -350,6 +454,12 @@ class TriaxialRun:
             bar.close()
         self.wall_time = wall_before + time.perf_counter() - t_start
         self.summary = self._summary()
+        if self.summary["quasi_static"] is False:
+            log.warning("the shearing was not quasi-static: inertial number up to %.3g (limit %g), "
+                        "unbalanced-force ratio up to %.3g (limit %g); lower --inertial-number or "
+                        "raise the damping (run.json: quasi_static false)",
+                        self.summary["max_inertial_number"] or 0.0, QUASI_STATIC_INERTIAL,
+                        self.summary["max_unbalanced_force"] or 0.0, QUASI_STATIC_UNBALANCED)
         if self.out is not None:
             self._checkpoint()
             self._write_history()
@@ -369,6 +479,9 @@ class TriaxialRun:
 
     def _start_shear(self, row: dict) -> None:
         cfg, eng = self.config, self.engine
+        problem = unstable_packing(eng)
+        if problem:
+            raise ComputationError(problem)
         settings = cfg.probe_settings()
         if settings is not None:
             from granular_ms.dem.probe import elastic_probe
@@ -409,6 +522,8 @@ class TriaxialRun:
             tick(n, row)
             if eng.step_count - self.shear_start_step == stage_end:
                 self._snapshot()
+            elif self.out is not None and self._checkpoint_due():
+                self._checkpoint()
             if stop_after_steps is not None and eng.step_count >= stop_after_steps:
                 return
         self.phase = "done"
@@ -445,9 +560,14 @@ class TriaxialRun:
             "last_step": self._last_step, "probe": self.probe,
         }
 
+    def _checkpoint_due(self) -> bool:
+        return time.monotonic() - self._checkpoint_time >= self.checkpoint_seconds
+
     def _checkpoint(self) -> None:
         arrays = {} if self.pos_ref is None else {"pos_ref": self.pos_ref}
         save_checkpoint(self.out / CHECKPOINT, self.engine, self._info(), arrays)
+        self._checkpoint_time = time.monotonic()
+        log.debug("checkpoint at step %d (%s)", self.engine.step_count, self.phase)
 
     def _write_history(self) -> None:
         def write(fh):
@@ -486,6 +606,11 @@ class TriaxialRun:
             "final_eps_v": shear[-1]["eps_v"] if shear else None,
             "max_inertial_number": max(inert) if inert else None,
             "max_unbalanced_force": max(ufr) if ufr else None,
+            "quasi_static": None if not (inert or ufr) else bool(
+                (max(inert) if inert else 0.0) <= QUASI_STATIC_INERTIAL
+                and (max(ufr) if ufr else 0.0) <= QUASI_STATIC_UNBALANCED),
+            "quasi_static_limits": {"inertial_number": QUASI_STATIC_INERTIAL,
+                                    "unbalanced_force": QUASI_STATIC_UNBALANCED},
             "final_unbalanced_force": self.history[-1]["unbalanced"] if self.history else None,
             "consolidated": None if ref is None else {
                 k: ref[k] for k in ("p", "q", "sxx", "syy", "szz", "unbalanced", "solid_fraction",
@@ -512,4 +637,5 @@ def run_triaxial(config: TriaxialConfig | None = None, out: str | Path | None = 
     return TriaxialRun(cfg, out, progress).run()
 
 
-__all__ = ["HISTORY_COLUMNS", "TriaxialConfig", "TriaxialRun", "run_triaxial"]
+__all__ = ["HISTORY_COLUMNS", "MIN_COORDINATION", "TriaxialConfig", "TriaxialRun", "run_triaxial",
+           "unstable_packing"]

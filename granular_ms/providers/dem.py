@@ -30,11 +30,10 @@ reads the small-strain probes of the consolidated packing that the DEM recorded 
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
-from granular_ms.errors import InputError
+from granular_ms.errors import ComputationError, InputError
 from granular_ms.providers.cells_field import CellPIVField, field_from_snapshots
 
 log = logging.getLogger(__name__)
@@ -44,7 +43,9 @@ def _finished(run: Path) -> dict | None:
     info = run / "run.json"
     if not info.exists():
         return None
-    data = json.loads(info.read_text())
+    from granular_ms.jsonfile import read_json
+
+    data = read_json(info, ("completed", "config"))  # an edited run.json is named, not reused
     return data if data.get("completed") else None
 
 
@@ -79,11 +80,15 @@ def _on_rank_zero(fn) -> None:
     if comm.rank == 0:
         try:
             fn()
+        except InputError as exc:  # bad input stays bad input (exit 2) on every rank
+            error = (True, str(exc))
         except Exception as exc:  # re-raised on every rank
-            error = f"{type(exc).__name__}: {exc}"
+            error = (False, f"{type(exc).__name__}: {exc}")
     error = comm.bcast(error, root=0)
     if error is not None:
-        raise RuntimeError(f"provider 'dem': the DEM run failed on rank 0: {error}")
+        if error[0]:
+            raise InputError(f"provider 'dem': {error[1]}")
+        raise ComputationError(f"provider 'dem': the DEM run failed on rank 0: {error[1]}")
 
 
 def dem_field(run: str, triaxial: dict | None = None, cells: str = "octants",

@@ -11,7 +11,8 @@ import logging
 from importlib.metadata import entry_points
 from typing import Any, Callable
 
-from granular_ms.providers.base import PIVField
+from granular_ms.errors import GranularMSError
+from granular_ms.providers.base import PIVField, renamed
 
 logger = logging.getLogger(__name__)
 
@@ -93,9 +94,23 @@ def create(name: str, **options: Any) -> PIVField:
     if name not in _FACTORIES:
         raise KeyError(f"unknown provider {name!r}; known providers: {', '.join(available())}")
     try:
-        return _FACTORIES[name](**options)
+        field = _FACTORIES[name](**options)
     except TypeError as exc:
         raise ValueError(f"provider {name!r}: bad options {sorted(options)}: {exc}") from None
+    except GranularMSError as exc:  # e.g. a PIV history of the provider's data: say whose
+        if f"provider {name!r}" in str(exc):
+            raise
+        raise renamed(exc, f"provider {name!r}") from None
+    _name(field, name)
+    return field
+
+
+def _name(field: PIVField, name: str) -> None:
+    """Remember the registered name on the field, for messages about its answers."""
+    try:
+        object.__setattr__(field, "_provider_name", name)
+    except (AttributeError, TypeError):  # a field with __slots__ keeps its class name
+        pass
 
 
 def from_config(table: dict[str, Any]) -> PIVField:
