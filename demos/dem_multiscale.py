@@ -17,7 +17,6 @@ the continuum (seconds). ``granular-ms demo dem-multiscale`` is the same job.
 """
 
 import argparse
-import sys
 
 from granular_ms.commands.demo import add_dem_arguments, dem_demo, report_dem
 

@@ -114,15 +114,11 @@ def dem_elastic_constants(run: str | Path):
     amplitude). A run without a probe (made with ``probe_strain = 0`` or by an older version)
     is an :class:`~granular_ms.errors.InputError` that says so.
     """
+    from granular_ms.jsonfile import read_json
     from granular_ms.pivs import ElasticConstants
 
     info = Path(run) / "run.json"
-    try:
-        probe = json.loads(info.read_text()).get("elastic_probe")
-    except OSError as exc:
-        raise InputError(f"DEM run {info}: {exc.strerror}") from None
-    except json.JSONDecodeError:
-        raise InputError(f"DEM run {info}: not valid JSON") from None
+    probe = read_json(info).get("elastic_probe")  # a missing or edited run.json is named
     if not probe:
         raise InputError(f"DEM run {info}: no elastic_probe (run the DEM with probe_strain > 0, "
                          "or take K, G from the fit of the linear part)")
