@@ -4,8 +4,8 @@ Errors are reported here, once, for every command: a granular-ms error (bad inpu
 failed computation, exit 1) or a system error (``OSError``, exit 1) as one line
 ``granular-ms COMMAND: error: MESSAGE`` (the traceback only with ``-v``), Ctrl-C as
 ``granular-ms COMMAND: interrupted`` (exit 130), anything else — a bug — with its traceback
-(exit 1). Under ``mpirun`` the ranks agree on the outcome before they exit: the first rank with
-a message prints it and every rank exits with the worst code; a rank whose peers do not answer
+(exit 1). Under ``mpirun`` the ranks agree on the outcome before they exit: the message of the
+first rank that has one is printed once, by rank 0, and every rank exits with the worst code; a rank whose peers do not answer
 (they wait in a collective it will never join) prints its message and ends the job with
 ``MPI_Abort``, so no rank is left waiting. ``docs/errors-and-outputs.md`` has the details.
 """
@@ -19,6 +19,7 @@ import io
 import logging
 import os
 import sys
+import time
 import traceback
 
 from granular_ms import __version__
@@ -64,55 +65,74 @@ def _parse(parser: argparse.ArgumentParser, argv, comm) -> argparse.Namespace:
         return parser.parse_args(argv)
 
 
-def _report(exc: BaseException, name: str, verbose: bool) -> tuple[int, callable]:
-    """Exit code and a function printing the message for ``exc``."""
-    log = logging.getLogger("granular_ms")
+def _report(exc: BaseException, name: str, verbose: bool) -> tuple[int, str]:
+    """Exit code and the text to print for ``exc`` (a traceback only for a bug or with -v)."""
 
-    def line(text):
-        def show():
-            if verbose:
-                log.error("traceback", exc_info=(type(exc), exc, exc.__traceback__))
-            print(f"granular-ms {name}: {text}", file=sys.stderr, flush=True)
-        return show
+    def tb() -> str:
+        return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
 
-    def bug():
-        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
-        print(f"granular-ms {name}: internal error ({type(exc).__name__}); please report it "
-              "with the traceback above", file=sys.stderr, flush=True)
+    def line(text: str) -> str:
+        return (tb() if verbose else "") + f"granular-ms {name}: {text}"
+
+    def bug() -> str:
+        return tb() + (f"granular-ms {name}: internal error ({type(exc).__name__}); please report "
+                       "it with the traceback above")
 
     if isinstance(exc, KeyboardInterrupt):
         return 130, line("interrupted")
     if isinstance(exc, GranularMSError):
         cause = exc.__cause__
         if getattr(exc, "unexpected", False) and cause is not None and not isinstance(cause, OSError):
-            return 1, bug
+            return 1, bug()
         return exc.exit_code, line(f"error: {exc}")
     if isinstance(exc, OSError):
         where = f"{exc.filename}: " if exc.filename else ""
         return 1, line(f"error: {where}{exc.strerror or exc}")
-    return 1, bug
+    return 1, bug()
 
 
-def _finish(comm, code: int, show, agreement) -> int:
-    """Agree with the other ranks on the outcome, print once, exit with the worst code."""
+def _print(text: str | None) -> None:
+    if text:
+        print(text, file=sys.stderr, flush=True)
+
+
+#: Tag of the message a reporting rank sends to rank 0.
+_MESSAGE_TAG = 17
+
+
+def _finish(comm, code: int, text: str | None, agreement) -> int:
+    """Agree with the other ranks on the outcome, print once, exit with the worst code.
+
+    Rank 0 prints the message (of the first rank that has one): ``mpirun`` forwards the output
+    of the first rank that exits with an error, but may drop another rank's once it ends the
+    job. Rank 0 leaves first, the others a moment later.
+    """
     from granular_ms.workflows import parallel
 
+    side = parallel.side_comm(comm)
     if agreement is None:
-        side = parallel.side_comm(comm)
-        agreement = parallel.agree(side, code, show is not None,
+        agreement = parallel.agree(side, code, text is not None,
                                    None if code == 0 else parallel.FAILURE_WAIT)
     if agreement is None:
         # the others wait in a collective this rank will never join: end the job
-        if show is not None:
-            show()
+        _print(text)
         sys.stdout.flush()
         comm.Abort(code or 1)
-    if show is not None and agreement.reporter == comm.rank:
-        show()
-    if agreement.code != 0:
-        # mpirun ends the job as soon as one rank exits with an error: leave together, once
-        # the message is out (same kind of operation as the agreements, so they cannot mix)
-        parallel.agree(parallel.side_comm(comm), 0, False, parallel.FAILURE_WAIT)
+    if agreement.code == 0:
+        return 0
+    reporter = agreement.reporter
+    if reporter == comm.rank == 0:
+        _print(text)
+    elif reporter == comm.rank:
+        parallel.send_text(side, text, 0, _MESSAGE_TAG, parallel.FAILURE_WAIT)
+    elif comm.rank == 0 and reporter is not None:
+        got = parallel.receive_text(side, reporter, _MESSAGE_TAG, parallel.FAILURE_WAIT)
+        _print(got if got is not None else f"granular-ms: rank {reporter} failed")
+    # leave together, once the message is out (an agreement again, so that nothing can mix)
+    parallel.agree(side, 0, False, parallel.FAILURE_WAIT)
+    if comm.rank != 0:
+        time.sleep(0.5)  # rank 0's exit decides what mpirun shows and returns
+    sys.stdout.flush()
     return agreement.code
 
 
@@ -147,22 +167,21 @@ def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
         comm = _mpi_world()
         if comm is not None:
             side_comm(comm)
-    code, show, agreement = 0, None, None
+    code, text, agreement = 0, None, None
     try:
         with interrupts.installed():
             code = int(fn() or 0)
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
     except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
-        code, show = _report(exc, name, verbose)
+        code, text = _report(exc, name, verbose)
         agreement = getattr(exc, "granular_ms_agreement", None)
         if isinstance(exc, PeerFailure):
-            show = None  # the rank that failed reports it
+            text = None  # the rank that failed reports it
     if comm is None:
-        if show is not None:
-            show()
+        _print(text)
         return code
-    return _finish(comm, code, show, agreement)
+    return _finish(comm, code, text, agreement)
 
 
 if __name__ == "__main__":

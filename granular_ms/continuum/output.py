@@ -50,6 +50,13 @@ def _jsonable(x):
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
+def _keep_alive(obj) -> None:
+    """Never destroy ``obj`` (one more reference that is never released)."""
+    import ctypes
+
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+
+
 class FieldWriter:
     """Time series of u, σ, ε_s, γ, μ, β in one XDMF file; use as a context manager.
 
@@ -94,8 +101,13 @@ class FieldWriter:
             raise ComputationError(f"{self.path}: cannot {what} the XDMF/HDF5 file: {exc}") from exc
 
     def close(self):
-        with self._io("close"):
+        try:
             self.xdmf.close()
+        except RuntimeError as exc:
+            # dolfinx closes the file again when the object is destroyed and cannot report a
+            # failure there (the process aborts): keep the broken file object alive instead
+            _keep_alive(self.xdmf)
+            raise ComputationError(f"{self.path}: cannot close the XDMF/HDF5 file: {exc}") from exc
 
     def __enter__(self):
         return self

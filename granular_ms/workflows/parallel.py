@@ -145,6 +145,25 @@ def agree(comm, code: int, has_message: bool, timeout: float | None) -> Agreemen
     return Agreement(int(worst[0]), comm.size - int(worst[1]) if worst[1] else None)
 
 
+def send_text(comm, text: str, dest: int, tag: int, timeout: float) -> bool:
+    """Send ``text`` to ``dest``; false when it was not taken within ``timeout`` seconds."""
+    request = comm.isend(text, dest=dest, tag=tag)
+    if _wait(request, timeout):
+        return True
+    _ABANDONED.append((request, text))
+    return False
+
+
+def receive_text(comm, source: int, tag: int, timeout: float) -> str | None:
+    """The text ``source`` sends with ``tag``, or None when none came within ``timeout``."""
+    t0 = time.monotonic()
+    while not comm.Iprobe(source=source, tag=tag):
+        if time.monotonic() - t0 > timeout:
+            return None
+        time.sleep(POLL)
+    return comm.recv(source=source, tag=tag)
+
+
 def world():
     """``MPI.COMM_WORLD``, or None when mpi4py is not installed."""
     try:
@@ -155,4 +174,4 @@ def world():
 
 
 __all__ = ["Agreement", "FAILURE_WAIT", "POLL", "PeerFailure", "RootError", "agree", "on_root",
-           "side_comm", "world"]
+           "receive_text", "send_text", "side_comm", "world"]
