@@ -23,6 +23,13 @@ def _version(name: str) -> str | None:
     return getattr(mod, "__version__", None)
 
 
+def mpi_library(version: str) -> str:
+    """The first line of an MPI library version string, as printable text: Open MPI 5 ends the
+    string with a NUL character, which would otherwise reach the table and the JSON."""
+    lines = version.replace("\0", "").strip().splitlines()
+    return lines[0].strip() if lines else ""
+
+
 def collect() -> dict:
     """Return the environment facts as a JSON-serialisable dict."""
     facts = {"granular_ms": __version__, "python": sys.version.split()[0]}
@@ -31,7 +38,7 @@ def collect() -> dict:
         from mpi4py import MPI
 
         facts["mpi_size"] = MPI.COMM_WORLD.size
-        facts["mpi_library"] = MPI.Get_library_version().splitlines()[0].strip()
+        facts["mpi_library"] = mpi_library(MPI.Get_library_version())
     except ImportError:
         facts["mpi_size"] = 1
         facts["mpi_library"] = None
