@@ -13,7 +13,10 @@ PYTEST  ?= $(PY) -m pytest
 export XDG_CACHE_HOME ?= $(CURDIR)/.cache
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.cache/numba
 export MPLBACKEND := Agg
+# More ranks than cores for any mpirun the tests start themselves: Open MPI 4 reads the first
+# variable, Open MPI 5 (Debian 13) only the second; each ignores the other's.
 export OMPI_MCA_rmaps_base_oversubscribe := 1
+export PRTE_MCA_rmaps_default_mapping_policy := :oversubscribe
 
 .PHONY: setup demo test test-serial test-mpi bench clean
 
