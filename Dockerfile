@@ -24,9 +24,12 @@ ENV DEBIAN_FRONTEND=noninteractive \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
 # apt as in Debian's slim images: no documentation, manual pages, translations or recommended
-# packages; no static libraries (nothing here links statically; the C runtime's pieces that
-# every link needs are kept). Then the Debian packages, in their own layer, so that code
-# changes do not reinstall them.
+# packages. Nor files that the -dev and tool packages FEniCSx depends on bring but that nothing
+# here uses: static libraries (nothing links statically; the C runtime's piece that every link
+# needs is kept), the Boost headers (the JIT compiles C forms only), valgrind and the C
+# library's debugging symbols, gcc's lto-dump, PETSc's documentation scripts (MathJax) and
+# OpenCASCADE's sample data. Then the Debian packages, in their own layer, so that code changes
+# do not reinstall them.
 WORKDIR /opt/granular-ms
 COPY scripts/setup scripts/setup
 RUN set -eu; \
@@ -39,6 +42,12 @@ RUN set -eu; \
       'path-exclude /usr/share/lintian/*' \
       'path-exclude /usr/lib/x86_64-linux-gnu/*.a' \
       'path-include /usr/lib/x86_64-linux-gnu/libc_nonshared.a' \
+      'path-exclude /usr/include/boost/*' \
+      'path-exclude /usr/libexec/valgrind/*' \
+      'path-exclude /usr/lib/debug/*' \
+      'path-exclude /usr/bin/*lto-dump*' \
+      'path-exclude /usr/share/javascript/mathjax/*' \
+      'path-exclude /usr/share/opencascade/data/*' \
       > /etc/dpkg/dpkg.cfg.d/granular-ms-slim; \
     printf 'APT::Install-Recommends "false";\nAPT::Install-Suggests "false";\n' \
       > /etc/apt/apt.conf.d/90granular-ms; \
