@@ -3,6 +3,8 @@
 #   docker run --rm granular-ms info
 #   mkdir -p out && docker run --rm -v "$PWD/out:/work/out" --user "$(id -u):$(id -g)" granular-ms \
 #       demo dem-multiscale --particles 300 --axial-strain 0.02 --inertial-number 5e-3 --out /work/out/dem
+#   docker run --rm -v "$PWD/out:/work/out" --user "$(id -u):$(id -g)" granular-ms \
+#       demo dem-multiscale --out /work/out/dem-1800      # the full case: 1800 spheres, minutes
 #   docker run --rm --entrypoint mpirun granular-ms -n 2 granular-ms triaxial \
 #       /opt/granular-ms/demos/triaxial_constant.toml --out /work/triaxial
 # The image runs the same set-up script as a machine does (scripts/setup), so what `make test`
