@@ -82,10 +82,13 @@ def _pinned(demo, name, summary):
     got = {"relative_l2_q": cmp["relative_l2_q"], "peak_q_multiscale": cmp["peak_q_multiscale"],
            "final_q_multiscale": cmp["final_q_multiscale"], "band_overlap": band["overlap"],
            "mean_eps_s_model": band["mean_eps_s_model"]}
-    # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by ~1e-4
+    # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by up to ~6e-4 (final q), more for the L2 below
     for key, value in demo.PINNED[name].items():
         # the overlap counts elements: one element more or less moves it by ~0.005
-        tol = {"abs": 0.02} if key == "band_overlap" else {"rel": 2e-3}
+        # the relative L2 of q, a difference of curves, moves most: 2.7e-3 relative between
+        # the two releases (0.073532 on Debian 12, 0.073337 on Debian 13)
+        tol = ({"abs": 0.02} if key == "band_overlap" else
+               {"rel": 5e-3} if key == "relative_l2_q" else {"rel": 2e-3})
         assert got[key] == pytest.approx(value, **tol), (name, key, got[key])
 
 
