@@ -244,21 +244,25 @@ def test_triaxial_ctrl_c_in_the_middle_leaves_the_previous_result(work, ranks):
     assert "Traceback" not in res.stdout + res.stderr, res.describe()
     assert "SystemError" not in res.stderr
     assert_unchanged(out, before)
+    # a process ended by the signal itself cannot remove its staging directory; the next run
+    # clears the staging directories of dead processes
+    assert_success(run_cli(["triaxial", "small.toml", "--out", "triaxial"], cwd=work, ranks=ranks))
     assert_no_leftovers(out)
 
 
-# Known defect: an interrupt that arrives while the run starts its output files sometimes ends
-# the process by the signal itself (exit -2, Debian 13) or, under mpirun, before any rank has
-# printed, so the one-line message is not yet guaranteed; the result is intact either way
-# (test above).
-@pytest.mark.xfail(strict=False, reason="the 'interrupted' line and exit 130 are not guaranteed "
-                   "for an interrupt while the output files are being opened")
+# Known defect: on Debian 13 an interrupt sometimes ends the process by the signal itself (exit
+# -2, no message, its staging directory left for the next run to clear), and under mpirun the
+# ranks may be ended before any has printed, so the one-line message is not yet guaranteed; the
+# previous result is intact either way (test above).
+@pytest.mark.xfail(strict=False, reason="the 'interrupted' line and exit 130 are not yet "
+                   "guaranteed (Debian 13, mpirun)")
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_triaxial_ctrl_c_reports_one_line(work, ranks):
-    res, _, _ = _interrupted_triaxial(work, ranks)
+    res, out, _ = _interrupted_triaxial(work, ranks)
     # Open MPI's mpirun exits 1 when it is interrupted; a single process exits 130
     assert_clean_error(res, 130 if ranks == 1 else 1)
     assert res.error_lines[0].endswith("triaxial: interrupted")
+    assert_no_leftovers(out)
 
 
 # ------------------------------------------------------------------------------ dem triaxial
