@@ -171,6 +171,17 @@ def test_bad_option_value_on_two_ranks(work, case):
     assert_clean_error(res, 2, "argument", *needles)
 
 
+def test_experiment_demo_beyond_the_machine_is_refused_before_meshing(work):
+    # the specimen's size comes from the data set, so the estimate runs after its analysis
+    from dic_family_b import write_dataset
+
+    write_dataset(work / "data")
+    res = run_cli(["demo", "experiment-multiscale", "--out", "new", "--data", "data",
+                   "--mesh-size", "1e-6"], cwd=work)
+    assert_clean_error(res, 2, "--mesh-size 1e-06", "--no-size-check")
+    assert not (work / "new").exists()
+
+
 def test_dem_beyond_the_machine_is_refused_before_anything(work):
     res = run_cli(["dem", "triaxial", "--particles", "9000000", "--out", "new", "--no-progress"], cwd=work)
     assert_clean_error(res, 2, "--particles 9000000", "days", "--no-size-check")

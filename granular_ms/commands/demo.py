@@ -158,6 +158,8 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     p.add_argument("--mesh-divisions", type=T.checked(Real(ge=1.0, le=1000.0), key="mesh_divisions"),
                    default=d.mesh_divisions,
                    help=f"element size = diameter / this when --mesh-size is not given (default {d.mesh_divisions:g})")
+    p.add_argument("--no-size-check", action="store_true",
+                   help="run even when the estimated memory or time of the cylinder is beyond the machine")
     p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
                    help=f"cylinder elements (default {d.cell})")
     p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
@@ -204,7 +206,8 @@ def experiment_config(args):
                             mu_cv_rule=args.mu_cv_rule, drive=args.drive,
                             voxel_size=args.voxel_size, displacements=args.displacements,
                             confining=args.confining, spacing=args.spacing, seed=args.seed,
-                            linear_solver=args.linear_solver)
+                            linear_solver=args.linear_solver,
+                            size_check=not args.no_size_check)
 
 
 def report_experiment(summary: dict, out) -> None:

@@ -94,6 +94,7 @@ class ExperimentConfig:
     steps_per_stage: int = 4
     map_stage: int = 7
     linear_solver: str = "mumps"
+    size_check: bool = True
 
     def __post_init__(self):
         if self.drive not in DRIVES:
@@ -224,6 +225,19 @@ class StageRecorder:
             self.gamma = solver.gamma.copy()
 
 
+def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None:
+    """Refuse a cylinder too large for the machine before meshing it (the specimen's size is
+    known only once the data set is read); the same estimate on every rank."""
+    from granular_ms import estimate
+
+    mesh = {"kind": "cylinder", "diameter": a.specimen.diameter, "height": a.specimen.height,
+            "size": size, "cell": cfg.cell}
+    need = estimate.continuum_resources(estimate.continuum_size(mesh), steps, cfg.linear_solver,
+                                        comm.size)
+    available = comm.bcast(estimate.available_memory_mb() if comm.rank == 0 else None, root=0)
+    estimate.check_resources(need, f"--mesh-size {size:g}", available)
+
+
 def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder)."""
     from granular_ms.continuum import meshes, output
@@ -246,6 +260,8 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
         tagged = meshes.dic_bricks(comm, a.specimen.to_local(a.centres))
     else:
         size = cfg.mesh_size if cfg.mesh_size is not None else a.specimen.diameter / cfg.mesh_divisions
+        if cfg.size_check:
+            _check_size(a, cfg, size, len(sched), comm)
         tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell)
     solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
                             SolverOptions(linear=cfg.linear_solver))
