@@ -1,6 +1,6 @@
 """Nonassociative Drucker–Prager return map with frozen PIVs (pure numpy, no dolfinx).
 
-Model (DESIGN §2, §5), **tension positive**, stresses in Pa::
+Model (docs/conventions.md), **tension positive**, stresses in Pa::
 
     F = q + μ p − c        (yield function)
     Q = q + β p            (plastic potential)

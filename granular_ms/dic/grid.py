@@ -6,7 +6,7 @@ node (i, j, k) at ``(x[i], y[j], z[k])`` is ``i + nx·(j + ny·k)``; element (i,
 between ``x[i]..x[i+1]``, ``y[j]..y[j+1]``, ``z[k]..z[k+1]``, is ``i + (nx−1)·(j + (ny−1)·k)``
 and lists its 8 nodes in tensor-product order (x fastest, then y, then z).
 
-Cropping (DESIGN §8): a node is *bad* if its status is bad in any stage; an element is dropped
+Cropping (docs/dic-formats.md, "Cropping"): a node is *bad* if its status is bad in any stage; an element is dropped
 when one of its nodes is bad, or lies outside the specimen or closer than ``margin`` to its
 boundary (the platens and the membrane), where DIC windows overlap the platens or the membrane
 and the measured displacements are not the sand's. :class:`Cropping` reports the counts.
