@@ -93,18 +93,29 @@ PROVIDER_NAME = Key("name", Text(what="provider name"), REQUIRED,
                     "constant, table, dem, liggghts, dic, or a plug-in's entry-point name")
 CELLS_SPEC = Key("cells", Text(what="cells specification"), "octants",
                  'unit cells: "octants", "grid:NX,NY,NZ" or "labels:FILE"')
+#: The options of the upscaling pipeline (:class:`granular_ms.micro.upscale.UpscaleOptions`):
+#: ``granular-ms pivs`` and the ``dem`` and ``liggghts`` providers take the same.
+UPSCALE = [
+    CELLS_SPEC,
+    Key("reference_stage", Integer(ge=0, le=10**9), None, "reference stage (default: the first)", optional=True),
+    Key("increments", Choice(("reference", "updated")), "reference", "hull configuration of the strain increments"),
+    Key("mu_cv", MU, None, "use μ = β + μ_cv (Eq. 2.16) instead of −q/p", optional=True),
+    Key("smooth", Integer(ge=1, le=1001), 1, "β smoothing window, odd number of increments (1: none)"),
+    Key("smooth_mu", Flag(), False, "also smooth μ from stress"),
+    Key("elastic_range", Choice(("raw", "hold")), "raw",
+        "μ over the linear part of the test: as measured (raw), or held at its value where the "
+        "sample leaves the linear part (hold), so that the continuum is elastic there"),
+    Key("elastic_fraction", Real(gt=0.0, lt=1.0), 0.6,
+        "the linear part: the stages before the sample's q first exceeds this fraction of its "
+        "peak, at least stages 0 and 1 (elastic_range = hold)"),
+]
 REGION_KEYS = [
     CELLS_SPEC,
     Key("mapping", Choice(("cell", "nearest", "sets")), "cell", "how quadrature points find their cell"),
     Key("drive", Choice(DRIVES), "local", "look-up by the point's accumulated γ or the sample's"),
     Key("by", Choice(("cell_centre", "point")), "cell_centre", "mapping = cell: locate the element centre or the point"),
     Key("sets", Table(what="table of cell -> list of element centres"), None, "mapping = sets: element centres per cell", optional=True),
-    Key("reference_stage", Integer(ge=0, le=10**9), None, "reference stage (default: the first)", optional=True),
-    Key("increments", Choice(("reference", "updated")), "reference", "hull configuration of the strain increments"),
-    Key("mu_cv", MU, None, "use μ = β + μ_cv (Eq. 2.16) instead of −q/p", optional=True),
-    Key("smooth", Integer(ge=1, le=1001), 1, "β smoothing window, odd number of increments (1: none)"),
-    Key("smooth_mu", Flag(), False, "also smooth μ from stress"),
-]
+] + UPSCALE[1:]
 
 PROVIDERS = {
     "constant": [

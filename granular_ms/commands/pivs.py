@@ -24,8 +24,10 @@ import numpy as np
 
 from granular_ms.atomic import atomic_write
 from granular_ms.commands import types as T
-from granular_ms.micro.history import GLOBAL, INCREMENTS, piv_histories
+from granular_ms.config_keys import UPSCALE
+from granular_ms.micro.history import GLOBAL, INCREMENTS
 from granular_ms.micro.snapshot import Snapshot, SnapshotError, load_snapshots
+from granular_ms.micro.upscale import ELASTIC_RANGES, UpscaleOptions, cell_histories
 from granular_ms.pivs import PivError, elastic_constants, save_histories, write_csv
 
 log = logging.getLogger(__name__)
@@ -130,6 +132,12 @@ def register(sub) -> None:
                    "PivHistory.smoothed")
     p.add_argument("--smooth-mu", action="store_true",
                    help="also smooth μ from stress (moving average over W stages)")
+    p.add_argument("--elastic-range", choices=ELASTIC_RANGES, default="raw",
+                   help="μ over the linear part: as measured (raw, default), or held at its value "
+                   "where the sample leaves the linear part (hold)")
+    p.add_argument("--elastic-fraction", type=T.of(UPSCALE, "elastic_fraction"), default=0.6,
+                   metavar="F", help="the linear part (--elastic-range hold): the stages before "
+                   "the sample's q first exceeds F times its peak, at least 0 and 1 (default 0.6)")
     p.add_argument("--elastic-below", type=T.stress, metavar="Q",
                    help="calibrate K and G on the stages with q <= Q Pa; writes elastic.json")
     p.add_argument("--no-plot", action="store_true", help="do not write pivs.png")
@@ -158,13 +166,14 @@ def _run(args: argparse.Namespace, out: Path) -> list[str]:
         where = ", ".join(str(s) for s in (args.snapshots or args.atoms or [])) or args.source
         raise SnapshotError(f"{where}: {len(snaps)} stage(s); PIVs need at least 2 (a reference "
                             "and one more), since beta is a ratio of strain increments")
-    histories = piv_histories(snaps, args.cells, reference_stage=args.reference,
-                              increments=args.increments, mu_cv=args.mu_cv)
+    options = UpscaleOptions(cells=args.cells, reference_stage=args.reference,
+                             increments=args.increments, mu_cv=args.mu_cv, smooth=args.smooth,
+                             smooth_mu=args.smooth_mu, elastic_range=args.elastic_range,
+                             elastic_fraction=args.elastic_fraction)
+    histories = cell_histories(snaps, options).histories
     if args.mu_cv is None and not histories[GLOBAL].has_stress:
         raise PivError("the snapshots hold no contact forces, so μ = -q/p is undefined; give "
                        "--mu-cv to use μ = β + μ_cv (Eq. 2.16)")
-    if args.smooth != 1 or args.smooth_mu:
-        histories = {k: h.smoothed(args.smooth, mu=args.smooth_mu) for k, h in histories.items()}
     elastic = None
     if args.elastic_below is not None:
         elastic = {k: _elastic(h, args.elastic_below) for k, h in histories.items()}

@@ -194,37 +194,19 @@ def grid_shape(cells) -> tuple[int, int, int]:
     return shape  # type: ignore[return-value]
 
 
-def field_from_snapshots(snapshots, *, cells: str = "octants", mapping: str = "cell",
-                         drive: Drive = "local", by: str = "cell_centre",
-                         sets: Mapping | None = None, reference_stage: int | None = None,
-                         increments: str = "reference", mu_cv: float | None = None,
-                         smooth: int = 1, smooth_mu: bool = False, source: str = "") -> CellPIVField:
-    """The grain-scale pipeline shared by the ``dem`` and ``liggghts`` providers.
-
-    Snapshots → unit cells (``cells`` spec) → per-cell PIV histories
-    (:func:`granular_ms.micro.history.piv_histories`) → :class:`CellPIVField` with the region
-    map ``mapping``: ``"cell"`` (:class:`GridMap` of the cells' grid), ``"nearest"``
-    (:class:`NearestCentreMap` on the reference centres of the cells' particles, scaled from the
-    sample's box onto the FE box) or ``"sets"`` (:class:`ElementSetMap`; ``sets`` maps a cell
-    index or name to a list of element centres).
+def field_from_histories(up, *, mapping: str = "cell", drive: Drive = "local",
+                         by: str = "cell_centre", sets: Mapping | None = None,
+                         source: str = "") -> CellPIVField:
+    """The :class:`CellPIVField` of the unit-cell histories ``up`` (a
+    :class:`~granular_ms.micro.upscale.CellHistories`), with the region map ``mapping``:
+    ``"cell"`` (:class:`GridMap` of the cells' grid), ``"nearest"`` (:class:`NearestCentreMap`
+    on the reference centres of the cells' particles, scaled from the sample's box onto the FE
+    box) or ``"sets"`` (:class:`ElementSetMap`; ``sets`` maps a cell index or name to a list of
+    element centres).
     """
-    from granular_ms.micro.cells import cells_from_spec
-    from granular_ms.micro.history import cell_key, piv_histories
-
     if mapping not in MAPPINGS:
         raise ValueError(f"provider {source!r}: mapping must be one of {MAPPINGS}, found {mapping!r}")
-    snaps = sorted(snapshots, key=lambda s: s.stage)
-    ref = snaps[0] if reference_stage is None else next(
-        (s for s in snaps if s.stage == reference_stage), None)
-    if ref is None:
-        raise ValueError(f"provider {source!r}: reference stage {reference_stage} is not among "
-                         f"the snapshots")
-    unit_cells = cells_from_spec(cells, ref)
-    hist = piv_histories(snaps, unit_cells, reference_stage=ref.stage, increments=increments,
-                         mu_cv=mu_cv)
-    if smooth != 1 or smooth_mu:
-        hist = {k: h.smoothed(smooth, mu=smooth_mu) for k, h in hist.items()}
-    regions = [hist[cell_key(k)] for k in range(len(unit_cells))]
+    unit_cells, ref = up.cells, up.reference
     if mapping == "cell":
         region_of: RegionMap = GridMap(grid_shape(unit_cells), by=by)
     elif mapping == "nearest":
@@ -244,13 +226,27 @@ def field_from_snapshots(snapshots, *, cells: str = "octants", mapping: str = "c
                                  f"(cells 0..{len(unit_cells) - 1}: {', '.join(unit_cells.names)})")
             parsed[k] = np.asarray(centres, dtype=float).reshape(-1, 3)
         region_of = ElementSetMap(parsed)
+    regions = up.regions
     for k, h in enumerate(regions):
         log.info("%s %s: %d stages, gamma %.4g..%.4g, mu %.4g..%.4g", source, unit_cells.describe(k),
                  h.num_stages, h.gamma[0], h.gamma[-1], np.nanmin(h.mu), np.nanmax(h.mu))
     return CellPIVField(regions, region_of, drive=drive, names=list(unit_cells.names),
-                        meta={"source": source, "cells": cells, "mapping": mapping,
-                              "global": hist["global"]})
+                        meta={"source": source, "cells": up.options.cells, "mapping": mapping,
+                              "global": up.global_history})
+
+
+def field_from_snapshots(snapshots, *, mapping: str = "cell", drive: Drive = "local",
+                         by: str = "cell_centre", sets: Mapping | None = None, source: str = "",
+                         **options) -> CellPIVField:
+    """The grain-scale pipeline of the ``dem`` and ``liggghts`` providers: snapshots → unit-cell
+    histories (:func:`granular_ms.micro.upscale.cell_histories`, ``options`` are the fields of
+    its :class:`~granular_ms.micro.upscale.UpscaleOptions`) → :func:`field_from_histories`."""
+    from granular_ms.micro.upscale import UpscaleOptions, cell_histories
+
+    up = cell_histories(snapshots, UpscaleOptions(**options))
+    return field_from_histories(up, mapping=mapping, drive=drive,
+                                by=by, sets=sets, source=source)
 
 
 __all__ = ["CellPIVField", "ElementSetMap", "GridMap", "MAPPINGS", "NearestCentreMap",
-           "RegionMap", "field_from_snapshots", "grid_shape"]
+           "RegionMap", "field_from_histories", "field_from_snapshots", "grid_shape"]
