@@ -302,7 +302,7 @@ def test_dem_leftover_checkpoint_does_not_block_a_rerun(work):
     snaps = sorted(p.name for p in (work / "dem").glob("snapshot_*.npz"))
     res = run_cli(["dem", "triaxial", *DEM, "--out", "dem"], cwd=work)
     assert_success(res)
-    assert "continuing the run with the same settings" in res.stderr
+    assert "reusing the finished run with the same settings" in res.stderr
     assert sorted(p.name for p in (work / "dem").glob("snapshot_*.npz")) == snaps
     assert_no_leftovers(work / "dem")
 

@@ -40,56 +40,10 @@ def _config(args):
         raise InputError(str(exc)) from None
 
 
-def _settings_of(directory: Path) -> dict | None:
-    """The settings of the run checkpointed in ``directory``, or None (none, or unreadable)."""
-    from granular_ms.dem.checkpoint import load_checkpoint
-    from granular_ms.dem.triaxial import CHECKPOINT
-
-    if not (directory / CHECKPOINT).is_file():
-        return None
-    try:
-        return load_checkpoint(directory / CHECKPOINT)[1].get("config")
-    except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint: run anew, say why
-        log.warning("%s: %s; it is not continued", directory / CHECKPOINT, exc)
-        return None
-
-
-def _start(args, cfg, out: Path) -> tuple[Path | None, str]:
-    """Where the run starts from: (directory to continue, or None for a new run, and why).
-
-    ``--restart`` continues the unfinished run kept next to ``out`` if there is one, else the
-    run in ``out``. Without it, a run with the same settings in either place is continued (a
-    continued run is bit-identical to an uninterrupted one; a finished one is only rewritten),
-    and ``out`` holding a run with other settings is replaced only with ``--overwrite``.
-    """
-    from granular_ms.dem.checkpoint import CheckpointError
-    from granular_ms.dem.triaxial import CHECKPOINT
-    from granular_ms.staging import partial_path
-
-    partial = partial_path(out)
-    if args.restart:
-        for place in (partial, out):
-            if (place / CHECKPOINT).is_file():
-                from granular_ms.dem.triaxial import TriaxialRun
-
-                TriaxialRun.resume(place)  # a damaged checkpoint is named where the user has it
-                return place, f"continuing the run in {place}"
-        raise CheckpointError(f"--restart: no such file {out / CHECKPOINT} (and no unfinished "
-                              f"run in {partial})")
-    wanted = cfg.to_dict()
-    for place in (partial, out):
-        if _settings_of(place) == wanted:
-            return place, f"continuing the run with the same settings in {place}"
-    if not args.overwrite and (out / CHECKPOINT).exists():
-        raise InputError(f"--out {out}: holds a DEM run with other settings ({CHECKPOINT}); "
-                         "--restart continues it, --overwrite replaces it")
-    return None, "a new run"
-
-
 def run_triaxial(args) -> int:
-    from granular_ms.dem.triaxial import RUN_JSON, TriaxialRun
-    from granular_ms.staging import staged
-    from granular_ms.workflows.parallel import on_root, world
+    from granular_ms.dem.runcache import ensure_run
+    from granular_ms.dem.triaxial import RUN_JSON
+    from granular_ms.workflows.parallel import world
 
     comm = world()
     out = Path(args.out)
@@ -99,18 +53,9 @@ def run_triaxial(args) -> int:
         from granular_ms import estimate
 
         estimate.check_resources(estimate.dem_triaxial_resources(cfg), f"--particles {cfg.n_particles}")
-    seed, why = on_root(comm, lambda: _start(args, cfg, out), "checking --out")
-
-    def work(stage: Path) -> dict:
-        log.info("DEM triaxial into %s: %s", out, why)
-        every = args.checkpoint_every
-        run = (TriaxialRun.resume(stage, progress=progress, checkpoint_seconds=every) if seed
-               else TriaxialRun(cfg, stage, progress=progress, checkpoint_seconds=every))
-        return run.run(stop_after_steps=args.stop_after_steps)
-
-    # an interrupted or failed run keeps its work next to --out, to be continued
-    with staged(out, comm=comm, seed=seed, keep_partial=True) as stage:
-        summary = on_root(comm, lambda: work(stage), "the DEM run")
+    summary = ensure_run(out, cfg, comm=comm, restart=args.restart, overwrite=args.overwrite,
+                         progress=progress, checkpoint_seconds=args.checkpoint_every,
+                         stop_after_steps=args.stop_after_steps)
     if comm is None or comm.rank == 0:
         print(json.dumps({k: summary.get(k) for k in SUMMARY_KEYS}, indent=2))
         log.info("wrote %s, %d snapshots, history.csv", out / RUN_JSON, len(summary["snapshots"]))

@@ -9,15 +9,22 @@ Configuration (the ``[provider]`` table)::
     mapping = "cell"           # cell | nearest | sets (see providers.cells_field)
     drive = "local"            # local | global γ
     # optional: by = "cell_centre" | "point", reference_stage, increments, mu_cv, smooth,
-    # smooth_mu, sets = {0 = [[x, y, z], ...], ...}
+    # smooth_mu, elastic_range = "raw" | "hold", elastic_fraction,
+    # sets = {0 = [[x, y, z], ...], ...}
     [provider.triaxial]        # optional: run the DEM into `run` when it holds no finished run
     n_particles = 200
     axial_strain = 0.03
 
 With a ``[provider.triaxial]`` table (fields of :class:`granular_ms.dem.triaxial.TriaxialConfig`)
-and no finished run in ``run``, the DEM is run there first (on rank 0 under MPI; the others
-wait), then the snapshots are read. A finished run with a different configuration is an error
-rather than silently reused.
+``run`` is made to hold the run of those settings (:func:`granular_ms.dem.runcache.ensure_run`:
+a finished run is reused, an interrupted one continued, none is run, on rank 0 under MPI while
+the others wait), then the snapshots are read. A run of other settings there is an error
+rather than silently reused or replaced.
+
+The snapshots go through the upscaling pipeline (:func:`granular_ms.micro.upscale.cell_histories`,
+the keys ``cells``, ``reference_stage``, ``increments``, ``mu_cv``, ``smooth``, ``smooth_mu``,
+``elastic_range`` and ``elastic_fraction``), the same as ``granular-ms pivs`` and the DEM
+multiscale demo.
 
 Cells of the sample map to the FE mesh by position: with ``mapping = "cell"`` octant ``k`` of
 the DEM sample ↔ the elements whose centres lie in octant ``k`` of the FE box.
@@ -30,65 +37,10 @@ reads the small-strain probes of the consolidated packing that the DEM recorded 
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
-from granular_ms.errors import ComputationError, InputError
+from granular_ms.errors import InputError
 from granular_ms.providers.cells_field import CellPIVField, field_from_snapshots
-
-log = logging.getLogger(__name__)
-
-
-def _finished(run: Path) -> dict | None:
-    info = run / "run.json"
-    if not info.exists():
-        return None
-    from granular_ms.jsonfile import read_json
-
-    data = read_json(info, ("completed", "config"))  # an edited run.json is named, not reused
-    return data if data.get("completed") else None
-
-
-def _run_dem(run: Path, triaxial: dict) -> None:
-    from granular_ms.dem.triaxial import TriaxialConfig, TriaxialRun
-
-    cfg = TriaxialConfig.from_dict(dict(triaxial))
-    done = _finished(run)
-    if done is not None:
-        wanted = cfg.to_dict()
-        differ = sorted(k for k, v in wanted.items() if done["config"].get(k) != v)
-        if differ:
-            raise ValueError(f"provider 'dem': {run} holds a finished run with other settings "
-                             f"({', '.join(differ)}); remove it or change 'run'")
-        return
-    run.mkdir(parents=True, exist_ok=True)
-    for old in run.glob("snapshot_*.npz"):
-        old.unlink()
-    log.info("provider 'dem': running the built-in DEM triaxial (%d particles) into %s",
-             cfg.n_particles, run)
-    TriaxialRun(cfg, run).run()
-
-
-def _on_rank_zero(fn) -> None:
-    try:
-        from mpi4py import MPI
-    except ImportError:  # pragma: no cover - mpi4py is a dependency of the continuum
-        fn()
-        return
-    comm = MPI.COMM_WORLD
-    error = None
-    if comm.rank == 0:
-        try:
-            fn()
-        except InputError as exc:  # bad input stays bad input (exit 2) on every rank
-            error = (True, str(exc))
-        except Exception as exc:  # re-raised on every rank
-            error = (False, f"{type(exc).__name__}: {exc}")
-    error = comm.bcast(error, root=0)
-    if error is not None:
-        if error[0]:
-            raise InputError(f"provider 'dem': {error[1]}")
-        raise ComputationError(f"provider 'dem': the DEM run failed on rank 0: {error[1]}")
 
 
 def dem_field(run: str, triaxial: dict | None = None, cells: str = "octants",
@@ -98,7 +50,12 @@ def dem_field(run: str, triaxial: dict | None = None, cells: str = "octants",
 
     path = Path(run)
     if triaxial is not None:
-        _on_rank_zero(lambda: _run_dem(path, triaxial))
+        from granular_ms.dem.runcache import ensure_run
+        from granular_ms.dem.triaxial import TriaxialConfig
+        from granular_ms.workflows.parallel import world
+
+        ensure_run(path, TriaxialConfig.from_dict(dict(triaxial)), comm=world(),
+                   option="[provider] run", hint="remove it or change 'run'")
     elif not path.exists():
         raise ValueError(f"provider 'dem': run directory {path} does not exist (give a finished "
                          "run, or a [provider.triaxial] table to run the DEM)")
