@@ -1,9 +1,11 @@
-"""Glue: a run configuration → mesh, PIV field (provider) → continuum triaxial → output files."""
+"""The run pipeline: a run configuration → mesh, PIV field (provider) → continuum triaxial → output
+files (:func:`run_continuum`)."""
 
 from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from mpi4py import MPI
@@ -32,37 +34,64 @@ def _from_table(config: RunConfig, table: str, build):
         raise ConfigError(f"{config.source}: [{table}] {text}") from exc
 
 
-def run_triaxial(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None) -> dict:
-    """Run the continuum triaxial of ``config``; writes ``curves.csv``, ``summary.json`` and
-    ``fields.xdmf`` to ``out_dir`` (default: the configuration's output directory).
+@dataclass
+class ContinuumRun:
+    """What :func:`run_continuum` returns: the content of ``summary.json`` and the step records."""
 
-    Returns the summary dictionary (the content of ``summary.json``).
+    summary: dict
+    records: list
+
+
+def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None, *,
+                  field=None, mesh=None, writer=None) -> ContinuumRun:
+    """The one run of the continuum: configuration → solver → run → summary → outputs, the
+    solver closed whatever happens. ``granular-ms triaxial`` and both multiscale workflows
+    call it.
+
+    The PIV field and the mesh are built from ``config.provider`` and ``config.mesh`` unless
+    given (``field``, ``mesh``: a :class:`~granular_ms.continuum.meshes.TaggedMesh`; the tables
+    then only describe them in the summary). ``writer`` gets ``write(solver, step)`` after
+    every step, in place of ``fields.xdmf``. Writes ``curves.csv`` and ``summary.json`` (and
+    ``fields.xdmf`` with ``config.write_xdmf``) to ``out_dir`` (default: the configuration's
+    output directory; None there too: no files). Collective over ``comm``.
     """
-    out = Path(out_dir if out_dir is not None else config.output_dir)
-    on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True), f"creating {out}")
+    out = Path(out_dir) if out_dir is not None else config.output_dir
+    if out is not None:
+        out = Path(out)
+        on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True), f"creating {out}")
     t0 = time.perf_counter()
-    field = _from_table(config, "provider", lambda: providers.from_config(config.provider))
-    tagged = _from_table(config, "mesh", lambda: meshes.from_config(comm, config.mesh))
+    if field is None:
+        field = _from_table(config, "provider", lambda: providers.from_config(config.provider))
+    tagged = mesh if mesh is not None else _from_table(config, "mesh", lambda: meshes.from_config(comm, config.mesh))
     solver = TriaxialSolver(tagged, config.material, config.loading, field, config.solver)
-    if comm.rank == 0:
-        logger.info("triaxial: %d dofs on %d rank(s), %s, provider %r, linear solver %s",
-                    solver.num_dofs, comm.size, tagged.kind, config.provider["name"], solver.linear_solver_name)
     try:
-        if config.write_xdmf:
-            with output.FieldWriter(out / "fields.xdmf", tagged.mesh) as writer:
+        if comm.rank == 0:
+            logger.info("triaxial: %d dofs on %d rank(s), %s, provider %r, linear solver %s",
+                        solver.num_dofs, comm.size, tagged.kind, config.provider.get("name"),
+                        solver.linear_solver_name)
+        try:
+            if writer is None and config.write_xdmf and out is not None:
+                with output.FieldWriter(out / "fields.xdmf", tagged.mesh) as xdmf:
+                    solver.run(xdmf)
+            else:
                 solver.run(writer)
-        else:
-            solver.run()
-    except GranularMSError:
-        raise
-    except ValueError as exc:  # a value of the configuration (e.g. the provider's β) the model refuses
-        raise ConfigError(f"{config.source}: {exc}") from exc
+        except GranularMSError:
+            raise
+        except ValueError as exc:  # a value of the configuration (e.g. the provider's β) the model refuses
+            raise ConfigError(f"{config.source}: {exc}") from exc
+        summary = summarise(solver, time.perf_counter() - t0)
     finally:
-        output.write_curves(out / "curves.csv", solver.records, comm)
-    summary = summarise(solver, time.perf_counter() - t0)
+        solver.close()
     summary["provider"] = config.provider
     summary["mesh"] = config.mesh
     summary["residuals"] = [r.residuals for r in solver.records[1:]]
-    output.write_json(out / "summary.json", summary, comm)
-    solver.close()
-    return summary
+    if out is not None:
+        output.write_curves(out / "curves.csv", solver.records, comm)
+        output.write_json(out / "summary.json", summary, comm)
+    return ContinuumRun(summary, solver.records)
+
+
+def run_triaxial(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None) -> dict:
+    """Run the continuum triaxial of ``config`` (:func:`run_continuum`); returns the summary
+    dictionary (the content of ``summary.json``)."""
+    return run_continuum(config, comm, out_dir).summary

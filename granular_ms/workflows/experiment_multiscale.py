@@ -240,11 +240,12 @@ def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None
 
 def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder)."""
-    from granular_ms.continuum import meshes, output
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver, summarise
+    from granular_ms.config import RunConfig
+    from granular_ms.continuum import meshes
+    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions
+    from granular_ms.multiscale import run_continuum
     from granular_ms.providers.dic import DicField
 
-    t0 = time.perf_counter()
     field = DicField.from_analysis(a, predict=True)
     if cfg.drive == "measured-region":
         field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
@@ -257,25 +258,23 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     c = a.calibration
     loading = Loading(float(confining), float(sched[-1]), len(sched), schedule=tuple(sched))
     if cfg.mesh == "dic-bricks":
+        mesh = {"kind": "dic-bricks"}
         tagged = meshes.dic_bricks(comm, a.specimen.to_local(a.centres))
     else:
         size = cfg.mesh_size if cfg.mesh_size is not None else a.specimen.diameter / cfg.mesh_divisions
         if cfg.size_check:
             _check_size(a, cfg, size, len(sched), comm)
+        mesh = {"kind": "cylinder", "diameter": a.specimen.diameter, "height": a.specimen.height,
+                "size": size, "cell": cfg.cell}
         tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell)
-    solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
-                            SolverOptions(linear=cfg.linear_solver))
+    run_cfg = RunConfig(mesh=mesh, material=Material(c.shear_modulus, c.poisson), loading=loading,
+                        solver=SolverOptions(linear=cfg.linear_solver),
+                        provider={"name": "dic", "drive": cfg.drive}, output_dir=out_dir,
+                        write_xdmf=False, source="experiment multiscale")
     map_stage = min(int(cfg.map_stage), a.num_stages)
     recorder = StageRecorder(map_stage * int(cfg.steps_per_stage))
-    try:
-        solver.run(recorder)
-        summary = summarise(solver, time.perf_counter() - t0)
-    finally:
-        solver.close()
-    if out_dir is not None:
-        output.write_curves(out_dir / "curves.csv", solver.records, comm)
-        output.write_json(out_dir / "summary.json", summary, comm)
-    return solver.records, summary, recorder
+    done = run_continuum(run_cfg, comm, out_dir, field=field, mesh=tagged, writer=recorder)
+    return done.records, done.summary, recorder
 
 
 def experiment_curves(a) -> dict[str, np.ndarray]:
