@@ -14,6 +14,7 @@ import pytest
 import dolfinx  # noqa: F401
 
 from granular_ms.errors import InputError
+from granular_ms.micro.upscale import linear_part
 from granular_ms.workflows import dem_multiscale
 from granular_ms.workflows.dem_multiscale import DemMultiscaleConfig
 
@@ -88,9 +89,9 @@ def _history(q_kpa):
     ([0, 10, 20, 30], 4),        # all
 ])
 def test_linear_part_exists_whatever_the_count_below_the_threshold(q_kpa, stages):
-    assert dem_multiscale.linear_part(_history(q_kpa), 60e3) == stages
+    assert linear_part(_history(q_kpa), 60e3) == stages
 
 
 def test_linear_part_of_a_single_stage_is_one_line():
     with pytest.raises(InputError, match="1 stage"):
-        dem_multiscale.linear_part(_history([0]), 60e3)
+        linear_part(_history([0]), 60e3)

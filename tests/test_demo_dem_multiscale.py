@@ -21,7 +21,7 @@ import dolfinx  # noqa: E402,F401
 
 from granular_ms.pivs import PivHistory  # noqa: E402
 from granular_ms.workflows import compare, on_root  # noqa: E402
-from granular_ms.workflows.dem_multiscale import hold_elastic_range  # noqa: E402
+from granular_ms.micro.upscale import hold_elastic_range  # noqa: E402
 
 DEMO = Path(__file__).parents[1] / "demos" / "dem_multiscale.py"
 COMM = MPI.COMM_WORLD
@@ -49,6 +49,7 @@ def test_reduced_demo_writes_its_files(demo_run):
     if COMM.rank == 0:
         for name in ("summary.json", "direct.csv", "comparison.csv", "fig7_pivs_cells_8.png",
                      "fig8_response.png", "cells_8/curves.csv", "cells_8/summary.json",
+                     "cells_8/run.toml", "cells_1/run.toml",
                      "cells_1/curves.csv", "pivs/cells_8/global.csv", "pivs/cells_8/cell_7.csv",
                      "pivs/cells_1/cell_0.csv", "dem/run.json"):
             assert (out / name).stat().st_size > 0, name
@@ -88,6 +89,35 @@ def test_reduced_demo_numbers(demo_run):
         # the direct one on the two builds.)
         assert v["relative_l2_q"] < 0.10, (cells, v["relative_l2_q"], pinned)
         assert v["peak_q_multiscale"] == pytest.approx(v["peak_q_direct"], rel=0.10), cells
+
+
+@pytest.mark.mpi
+def test_triaxial_on_the_demo_run_toml_gives_its_curves_exactly(demo_run):
+    """Each variant's run.toml run by ``granular-ms triaxial`` (its dem provider reads the
+    demo's DEM run through the same upscaling) writes the demo's curves.csv: byte for byte on
+    one rank; on two, where MUMPS is not bitwise repeatable (two runs of the demo itself
+    differ in the 12th digit), to 1e-9."""
+    import tomllib
+
+    from granular_ms.cli import main
+
+    _, out, summary = demo_run
+    for cells in summary["variants"]:
+        toml = out / f"cells_{cells}" / "run.toml"
+        table = tomllib.loads(toml.read_text())["provider"]
+        assert table["elastic_range"] == "hold" and table["run"] == str(out / "dem")
+        rerun = out.with_name(f"{out.name}_triaxial_{cells}")
+        assert main(["triaxial", str(toml), "--out", str(rerun)]) == 0
+        if COMM.rank == 0:
+            demo, again = ((d / "curves.csv").read_text() for d in (out / f"cells_{cells}", rerun))
+        else:
+            demo = again = None
+        demo, again = COMM.bcast((demo, again))
+        if COMM.size == 1:
+            assert again == demo, cells
+        else:
+            a, b = (np.loadtxt(text.splitlines(), delimiter=",", skiprows=1) for text in (demo, again))
+            np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-12 * np.abs(a).max())
 
 
 @pytest.mark.mpi

@@ -127,7 +127,7 @@ def dem_demo(args) -> dict:
     cfg = _checked(dem_config, args)
     # the DEM run in OUT/dem is a cache: the new result starts from it
     with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
-        return dem_multiscale.run(stage, cfg, comm)
+        return dem_multiscale.run(stage, cfg, comm, final=args.out)
 
 
 def run_dem(args) -> int:

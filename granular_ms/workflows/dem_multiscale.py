@@ -3,12 +3,15 @@
 :func:`run` goes, as §4 of Andrade et al. (2011):
 
 1. **Direct simulation** — the built-in DEM triaxial (:mod:`granular_ms.dem.triaxial`) on rank 0
-   only (the DEM is serial and deterministic for a seed), into ``OUT/dem``. It is a cache: a
+   only (the DEM is serial and deterministic for a seed), into ``OUT/dem``. It is a cache
+   (:func:`granular_ms.dem.runcache.ensure_run`, as for ``granular-ms dem triaxial``): a
    finished run there with the same settings is reused, an unfinished one with the same
    settings is resumed from its checkpoint, anything else is run anew.
-2. **PIV histories** per unit cell and of the whole sample (:func:`granular_ms.micro.history.
-   piv_histories`): the octants for ``cells = 8``, the whole sample as one cell for
-   ``cells = 1`` (the paper's Remark 4). Rank 0 averages, the histories are broadcast.
+2. **PIV histories** (plastic internal variables μ, β) per unit cell and of the whole sample,
+   by the upscaling pipeline of the ``dem`` provider and ``granular-ms pivs``
+   (:func:`granular_ms.micro.upscale.cell_histories`): the octants for ``cells = 8``, the
+   whole sample as one cell for ``cells = 1`` (the paper's Remark 4). Rank 0 averages, the
+   histories are broadcast.
 3. **Elastic constants** K, G (``elastic = "probe"``, default) from the small-strain probes of
    the consolidated packing that the DEM records before shearing (:mod:`granular_ms.dem.probe`,
    ``run.json``'s ``elastic_probe``): the contact-level elastic response, independent of how
@@ -24,16 +27,21 @@
    is elastic where the DEM is; beyond it μ and β follow the DEM, stage by stage, which is
    what drives the hardening (and softening). The last stage of the linear part is the last
    stage before the sample's q first exceeds ``elastic_fraction`` × peak q, and at least
-   stage 1 (:func:`linear_part`): it exists whatever the number of stages below the
-   threshold. ``"raw"`` uses the DEM's μ(γ) from the first stage, whose near-zero initial μ
-   (the consolidated state carries almost no shear) makes the first steps yield at once and
-   puts the continuum one step behind the DEM for the whole linear part. Either choice is
-   written to ``summary.json`` and to the PIV files' ``meta``.
+   stage 1 (:func:`granular_ms.micro.upscale.linear_part`): it exists whatever the number of
+   stages below the threshold. ``"raw"`` uses the DEM's μ(γ) from the first stage, whose
+   near-zero initial μ (the consolidated state carries almost no shear) makes the first steps
+   yield at once and puts the continuum one step behind the DEM for the whole linear part.
+   Either choice is written to ``summary.json``, to the PIV files' ``meta`` and to the
+   ``[provider]`` table of the run.toml files (``elastic_range``, ``elastic_fraction``).
 5. **Continuum** — :func:`granular_ms.continuum.meshes.box` of 2 × 2 × 2 trilinear bricks with
    the DEM sample's reference dimensions, confining pressure and final axial strain of the
    DEM, ``steps_per_stage`` load steps per recorded DEM stage; every quadrature point takes μ, β
    from its brick's cell (:class:`~granular_ms.providers.cells_field.GridMap`), looked up with
-   its own accumulated γ (``drive = "local"``) or the sample's (``"global"``).
+   its own accumulated γ (``drive = "local"``) or the sample's (``"global"``). Each variant is
+   a run configuration, written as ``cells_C/run.toml`` and run by
+   :func:`granular_ms.multiscale.run_continuum`: ``granular-ms triaxial cells_C/run.toml``
+   gives the same curves (its ``dem`` provider reads the DEM run in ``OUT/dem`` through the
+   same pipeline).
 6. **Comparison** (:mod:`granular_ms.workflows.compare`): q and ε_v versus ε_s of the direct
    simulation (global history: Love–Weber stress, convex-hull strain) and of the continuum
    (volume averages over the integration points), relative L2 differences on the common ε_s
@@ -44,7 +52,8 @@ Files in ``OUT`` (rank 0 writes; SI units, tension positive):
 - ``dem/`` the DEM run (snapshots, ``history.csv``, ``run.json``, checkpoint);
 - ``pivs/cells_C/global.csv``, ``pivs/cells_C/cell_K.csv`` the PIV histories used;
 - ``direct.csv`` (``stage, eps_a, eps_s, eps_v, p, q, mu, beta, gamma``: the DEM's global curves);
-- ``cells_C/curves.csv``, ``cells_C/summary.json`` (``fields.xdmf`` too if asked) per variant;
+- ``cells_C/run.toml``, ``cells_C/curves.csv``, ``cells_C/summary.json`` (``fields.xdmf`` too
+  if asked) per variant;
 - ``comparison.csv`` all curves on the common ε_s axis;
 - ``fig7_pivs_cells_C.png`` (μ and β versus γ per cell and global, the paper's Fig. 7) and
   ``fig8_response.png`` (q and ε_v versus ε_s, direct and multiscale, the paper's Fig. 8);
@@ -55,6 +64,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,6 +72,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.errors import GranularMSError, InputError
+from granular_ms.micro.upscale import ELASTIC_RANGES, CellHistories, UpscaleOptions
 from granular_ms.pivs import PivHistory, elastic_constants, write_csv
 from granular_ms.workflows.compare import common_axis, relative_l2
 from granular_ms.workflows.parallel import on_root
@@ -70,7 +81,6 @@ from granular_ms.workflows.tables import write_table
 log = logging.getLogger(__name__)
 
 CELLS = (8, 1)
-ELASTIC_RANGES = ("hold", "raw")
 ELASTIC_SOURCES = ("probe", "fit")
 #: Cell specs of :func:`granular_ms.micro.cells.cells_from_spec` for each variant.
 CELL_SPECS = {8: "octants", 1: "grid:1,1,1"}
@@ -132,48 +142,14 @@ class DemMultiscaleConfig:
                               inertial_number=self.inertial_number, block_steps=self.block_steps,
                               probe_strain=self.probe_strain)
 
+    def upscale_options(self, cells: int) -> UpscaleOptions:
+        """The upscaling of variant ``cells`` (the ``dem`` provider's keys of its run.toml)."""
+        return UpscaleOptions(cells=CELL_SPECS[cells], smooth=self.smooth,
+                              elastic_range=self.elastic_range,
+                              elastic_fraction=self.elastic_fraction)
+
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "cells": list(self.cells)}
-
-
-# ---------------------------------------------------------------------------- 1. direct simulation
-def ensure_dem_run(path: str | Path, dem_config) -> dict:
-    """Run (or reuse, or resume) the DEM triaxial of ``dem_config`` in ``path``; serial.
-
-    Returns ``run.json`` with ``"cached"`` (true when nothing had to be run).
-    """
-    from granular_ms.dem.triaxial import CHECKPOINT, RUN_JSON, TriaxialRun
-
-    path = Path(path)
-    wanted = dem_config.to_dict()
-    info = path / RUN_JSON
-    if info.exists():
-        from granular_ms.jsonfile import read_json
-
-        done = read_json(info)  # a damaged run.json is named rather than half-trusted
-        if done.get("completed") and done.get("config") == wanted:
-            log.info("DEM: reusing the finished run in %s (%d particles, %.1f s when it ran)",
-                     path, done["n_particles"], done["wall_time_s"])
-            return {**done, "cached": True}
-    run = None
-    if (path / CHECKPOINT).exists():
-        try:
-            candidate = TriaxialRun.resume(path)
-        except Exception as exc:  # an unreadable checkpoint is simply run again
-            log.info("DEM: the checkpoint in %s cannot be resumed (%s); running anew", path, exc)
-        else:
-            if candidate.config.to_dict() == wanted:
-                run = candidate
-                log.info("DEM: resuming the run in %s", path)
-    if run is None:
-        path.mkdir(parents=True, exist_ok=True)
-        for old in list(path.glob("snapshot_*.npz")) + [path / CHECKPOINT, info]:
-            old.unlink(missing_ok=True)
-        log.info("DEM: triaxial of %d spheres at %.4g Pa to axial strain %.3g into %s",
-                 dem_config.n_particles, dem_config.confining, dem_config.axial_strain, path)
-        run = TriaxialRun(dem_config, path)
-    summary = run.run()
-    return {**summary, "cached": False}
 
 
 # ---------------------------------------------------------------------------- 2.–4. PIVs and elasticity
@@ -181,38 +157,34 @@ def ensure_dem_run(path: str | Path, dem_config) -> dict:
 class Upscaled:
     """What the grain scale hands to the continuum: histories, elastic constants, the box."""
 
-    histories: dict  # cells -> {"global": PivHistory, "cell_0": ...}
+    variants: dict  # cells -> CellHistories
     global_history: PivHistory
     elastic: object  # pivs.ElasticConstants
     lengths: tuple
     axial_strain: np.ndarray  # (s,) axial strain of each recorded stage
     elastic_stages: int  # stages of the linear part (0..elastic_stages-1)
-    grid_shapes: dict  # cells -> (nx, ny, nz)
     q_threshold: float = float("nan")  # Pa, the q that ends the linear part
     fit: object = None  # pivs.ElasticConstants of the linear part, None if it has too few stages
     fit_error: str | None = None  # why there is no fit
     early_slope: dict = dataclasses.field(default_factory=dict)
 
+    @property
+    def histories(self) -> dict:
+        """cells -> {"global": PivHistory, "cell_0": ...}"""
+        return {c: v.histories for c, v in self.variants.items()}
+
 
 def upscale(run_dir: str | Path, cfg: DemMultiscaleConfig) -> Upscaled:
     """Snapshots → PIV histories per variant → elastic constants (serial; see the module docstring)."""
-    from granular_ms.micro.cells import cells_from_spec
-    from granular_ms.micro.history import GLOBAL, piv_histories
     from granular_ms.micro.snapshot import load_snapshots
-    from granular_ms.providers.cells_field import grid_shape
+    from granular_ms.micro.upscale import cell_histories
 
     snaps = load_snapshots(run_dir)
-    ref = snaps[0]
-    histories, shapes = {}, {}
-    for c in cfg.cells:
-        cells = cells_from_spec(CELL_SPECS[c], ref)
-        hist = piv_histories(snaps, cells)
-        if cfg.smooth != 1:
-            hist = {k: h.smoothed(cfg.smooth) for k, h in hist.items()}
-        histories[c], shapes[c] = hist, grid_shape(cells)
-    glob = histories[cfg.cells[0]][GLOBAL]
-    threshold = cfg.elastic_fraction * float(np.nanmax(glob.q))
-    end = linear_part(glob, threshold)  # stages 0..end-1 are the linear part
+    variants: dict[int, CellHistories] = {c: cell_histories(snaps, cfg.upscale_options(c))
+                                          for c in cfg.cells}
+    first = variants[cfg.cells[0]]
+    glob = first.global_history
+    end, threshold = first.linear_part()  # stages 0..end-1 are the linear part
     fit = _fit_or_reason(glob, threshold)
     if cfg.elastic == "probe":
         from granular_ms.providers.dem import dem_elastic_constants
@@ -223,29 +195,14 @@ def upscale(run_dir: str | Path, cfg: DemMultiscaleConfig) -> Upscaled:
                          "(elastic = probe) does not depend on it")
     else:
         elastic = dataclasses.replace(fit, method=f"fit of stages 0..{fit.stages_used - 1} ({fit.method})")
-    if cfg.elastic_range == "hold":
-        histories = {c: {k: hold_elastic_range(h, end) for k, h in hist.items()}
-                     for c, hist in histories.items()}
     axial = np.array([float(s.meta.get("axial_strain", np.nan)) for s in snaps])
     log.info("elastic constants (%s): K = %.5g Pa, G = %.5g Pa, nu = %.4f; linear part: stages "
              "0..%d (q <= %.4g Pa)", elastic.method, elastic.bulk, elastic.shear, elastic.poisson,
              end - 1, threshold)
-    return Upscaled(histories, histories[cfg.cells[0]][GLOBAL], elastic, tuple(float(v) for v in ref.lengths),
-                    axial, end, shapes, q_threshold=threshold,
+    return Upscaled(variants, glob, elastic, tuple(float(v) for v in first.reference.lengths),
+                    axial, end, q_threshold=threshold,
                     fit=None if isinstance(fit, str) else fit,
                     fit_error=fit if isinstance(fit, str) else None, early_slope=_early_slope(glob))
-
-
-def linear_part(history: PivHistory, q_threshold: float) -> int:
-    """Number of stages of the linear part: up to the last stage before q first exceeds
-    ``q_threshold`` (Pa), and at least stages 0 and 1, so that it exists however few stages
-    lie below the threshold. A history of one stage has no linear part (InputError)."""
-    if history.num_stages < 2:
-        raise InputError(f"PIV history {history.region}: {history.num_stages} stage(s); the "
-                         "multiscale model needs at least 2")
-    above = np.flatnonzero(~(history.q <= q_threshold))
-    first_above = int(above[0]) if above.size else history.num_stages
-    return max(first_above, 2)
 
 
 def _fit_or_reason(history: PivHistory, q_threshold: float):
@@ -269,27 +226,6 @@ def _early_slope(history: PivHistory) -> dict:
             "shear_modulus": dq / (3 * es) if es > 0 else None}
 
 
-def hold_elastic_range(history: PivHistory, stages: int) -> PivHistory:
-    """A copy with μ of stages ``0..stages−2`` set to μ of stage ``stages − 1``.
-
-    The first ``stages`` stages are the linear part the elastic constants were fitted on; the
-    cone is held open to the friction the region has where it leaves that part, so the
-    continuum responds elastically there (see the module docstring). β is unchanged. Recorded in
-    ``meta["elastic_range"]``.
-    """
-    stages = int(stages)
-    if not 1 <= stages <= history.num_stages:
-        raise ValueError(f"hold_elastic_range: stages must lie in 1..{history.num_stages}, found {stages}")
-    mu = history.mu.copy()
-    held = float(mu[stages - 1])
-    mu[:stages - 1] = held
-    meta = {**history.meta, "elastic_range": {
-        "rule": "mu held at its value at the last stage of the linear part for the stages before it",
-        "last_linear_stage": int(history.stage[stages - 1]), "mu_held": held,
-        "gamma_held": float(history.gamma[stages - 1])}}
-    return dataclasses.replace(history, mu=mu, meta=meta)
-
-
 def direct_curves(history: PivHistory, axial_strain: np.ndarray) -> dict[str, np.ndarray]:
     """The direct simulation's global curves (the columns of ``direct.csv``)."""
     return {"stage": history.stage.astype(float), "eps_a": np.asarray(axial_strain, float),
@@ -298,42 +234,59 @@ def direct_curves(history: PivHistory, axial_strain: np.ndarray) -> dict[str, np
 
 
 # ---------------------------------------------------------------------------- 5. continuum
-def solve_continuum(up: Upscaled, cells: int, cfg: DemMultiscaleConfig, comm,
-                    out_dir: Path | None = None) -> tuple[list, dict]:
+def run_config(up: Upscaled, cells: int, cfg: DemMultiscaleConfig, dem_dir: Path) -> dict:
+    """The run configuration of variant ``cells`` (the tables of ``cells_C/run.toml``): the
+    8-brick box of the sample's size, K and G, the DEM's loading, and the ``dem`` provider on
+    the run in ``dem_dir`` with the upscaling of :meth:`DemMultiscaleConfig.upscale_options`."""
+    stages = len(up.axial_strain) - 1
+    upscaling = cfg.upscale_options(cells)
+    return {
+        "mesh": {"kind": "box", "lengths": [float(v) for v in up.lengths], "cells": [2, 2, 2]},
+        "material": {"shear_modulus": float(up.elastic.shear), "poisson": float(up.elastic.poisson)},
+        "loading": {"confining": float(cfg.confining), "axial_strain": float(up.axial_strain[-1]),
+                    "steps": stages * int(cfg.steps_per_stage)},
+        "solver": {"linear": cfg.linear_solver},
+        "provider": {"name": "dem", "run": str(dem_dir), "cells": upscaling.cells,
+                     "mapping": "cell", "drive": cfg.drive, "smooth": upscaling.smooth,
+                     "elastic_range": upscaling.elastic_range,
+                     "elastic_fraction": upscaling.elastic_fraction,
+                     "triaxial": cfg.dem_config().to_dict()},
+        "output": {"xdmf": bool(cfg.write_xdmf)},
+    }
+
+
+RUN_TOML = "run.toml"
+_TOML_HEADER = """The continuum of `demo dem-multiscale`, variant of {cells} unit cell(s): granular-ms triaxial
+on this file (with --out DIR) repeats the demo's curves.csv; the [provider] reads the DEM run
+in {dem} (reused when it holds the run of [provider.triaxial], run there otherwise)."""
+
+
+def solve_continuum(up: Upscaled, cells: int, cfg: DemMultiscaleConfig, comm, out_dir: Path,
+                    dem_dir: Path):
     """The 8-brick continuum driven by the histories of variant ``cells``; all ranks.
 
-    Returns the step records and the run summary; writes ``curves.csv``, ``summary.json`` (and
-    ``fields.xdmf`` if ``cfg.write_xdmf``) into ``out_dir`` when given.
+    Writes ``run.toml`` (:func:`run_config`, naming the DEM run ``dem_dir``) into ``out_dir``
+    and runs it (:func:`granular_ms.multiscale.run_continuum`, with the field of the histories
+    already made): ``curves.csv``, ``summary.json`` (and ``fields.xdmf`` if
+    ``cfg.write_xdmf``). Returns the :class:`~granular_ms.multiscale.ContinuumRun`.
     """
-    from granular_ms.continuum import meshes, output
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver, summarise
-    from granular_ms.micro.history import cell_key
-    from granular_ms.providers.cells_field import CellPIVField, GridMap
+    from granular_ms import config, tomlfile
+    from granular_ms.atomic import atomic_write
+    from granular_ms.multiscale import run_continuum
+    from granular_ms.providers.cells_field import field_from_histories
 
-    t0 = time.perf_counter()
-    hist = up.histories[cells]
-    regions = [hist[cell_key(k)] for k in range(int(np.prod(up.grid_shapes[cells])))]
-    field = CellPIVField(regions, GridMap(up.grid_shapes[cells]), drive=cfg.drive)
-    stages = len(up.axial_strain) - 1
-    final = float(up.axial_strain[-1])
-    material = Material(up.elastic.shear, up.elastic.poisson)
-    loading = Loading(cfg.confining, final, stages * int(cfg.steps_per_stage))
-    tagged = meshes.box(comm, up.lengths, (2, 2, 2))
-    solver = TriaxialSolver(tagged, material, loading, field, SolverOptions(linear=cfg.linear_solver))
-    try:
-        if out_dir is not None and cfg.write_xdmf:
-            with output.FieldWriter(out_dir / "fields.xdmf", tagged.mesh) as writer:
-                solver.run(writer)
-        else:
-            solver.run()
-        summary = summarise(solver, time.perf_counter() - t0)
-    finally:
-        solver.close()
-    summary["cells"] = cells
-    if out_dir is not None:
-        output.write_curves(out_dir / "curves.csv", solver.records, comm)
-        output.write_json(out_dir / "summary.json", summary, comm)
-    return solver.records, summary
+    data = run_config(up, cells, cfg, dem_dir)
+    text = tomlfile.dumps(data, _TOML_HEADER.format(cells=cells, dem=dem_dir))
+
+    def write():
+        out_dir.mkdir(parents=True, exist_ok=True)
+        atomic_write(out_dir / RUN_TOML, lambda fh: fh.write(text), text=True)
+    on_root(comm, write, f"writing {out_dir / RUN_TOML}")
+    run_cfg = config.from_dict(data, source=str(dem_dir.parent / f"cells_{cells}" / RUN_TOML))
+    p = data["provider"]
+    field = field_from_histories(up.variants[cells], mapping=p["mapping"], drive=p["drive"],
+                                 source=f"dem {dem_dir}")
+    return run_continuum(run_cfg, comm, out_dir, field=field)
 
 
 # ---------------------------------------------------------------------------- 6. comparison
@@ -367,22 +320,28 @@ def _curve_table(direct: dict, results: dict) -> dict[str, np.ndarray]:
 
 
 # ---------------------------------------------------------------------------- the whole job
-def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=None) -> dict:
+def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=None,
+        final: str | Path | None = None) -> dict:
     """The whole demo into ``out`` (see the module docstring); returns ``summary.json``'s content.
 
-    Collective: call on every rank of ``comm`` (default ``MPI.COMM_WORLD``).
+    ``final`` is where ``out`` will be once written (default ``out`` itself; a staging
+    directory is moved there): the run.toml files name the DEM run there. Collective: call on
+    every rank of ``comm`` (default ``MPI.COMM_WORLD``).
     """
     from mpi4py import MPI
 
     from granular_ms import plots
     from granular_ms.continuum import output
+    from granular_ms.dem.runcache import ensure_run
 
     comm = MPI.COMM_WORLD if comm is None else comm
     out = Path(out)
+    final = Path(os.path.abspath(out if final is None else final))
     t0 = time.perf_counter()
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    dem = _on_root(comm, lambda: ensure_dem_run(out / "dem", cfg.dem_config()), "the DEM run")
+    on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True), f"creating {out}")
+    # OUT/dem is the demo's own cache: a run of other settings there is replaced
+    dem = ensure_run(out / "dem", cfg.dem_config(), comm=comm, overwrite=True,
+                     option="the DEM run")
     t_dem = time.perf_counter() - t0
     up = _on_root(comm, lambda: upscale(out / "dem", cfg), "the PIV extraction")
     t_up = time.perf_counter() - t0 - t_dem
@@ -390,11 +349,8 @@ def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=
 
     results, variants = {}, {}
     for cells in cfg.cells:
-        vdir = out / f"cells_{cells}"
-        if comm.rank == 0:
-            vdir.mkdir(parents=True, exist_ok=True)
-        comm.Barrier()
-        records, run_summary = solve_continuum(up, cells, cfg, comm, vdir)
+        done = solve_continuum(up, cells, cfg, comm, out / f"cells_{cells}", final / "dem")
+        records, run_summary = done.records, done.summary
         results[cells] = records
         variants[str(cells)] = {**compare(direct, records),
                                 "wall_time_s": run_summary["wall_time_s"],
@@ -491,6 +447,6 @@ def write_pivs(directory: Path, histories: dict) -> list[Path]:
     return [write_csv(directory / f"{key}.csv", h) for key, h in histories.items()]
 
 
-__all__ = ["CELLS", "CELL_SPECS", "DemMultiscaleConfig", "ELASTIC_SOURCES", "Upscaled", "compare",
-           "direct_curves", "ensure_dem_run", "hold_elastic_range", "linear_part", "run",
-           "solve_continuum", "upscale", "write_pivs"]
+__all__ = ["CELLS", "CELL_SPECS", "DemMultiscaleConfig", "ELASTIC_SOURCES", "RUN_TOML", "Upscaled",
+           "compare", "direct_curves", "run", "run_config", "solve_continuum", "upscale",
+           "write_pivs"]
