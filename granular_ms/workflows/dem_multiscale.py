@@ -343,7 +343,7 @@ def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=
     dem = ensure_run(out / "dem", cfg.dem_config(), comm=comm, overwrite=True,
                      option="the DEM run")
     t_dem = time.perf_counter() - t0
-    up = _on_root(comm, lambda: upscale(out / "dem", cfg), "the PIV extraction")
+    up = on_root(comm, lambda: upscale(out / "dem", cfg), "the PIV extraction")
     t_up = time.perf_counter() - t0 - t_dem
     direct = direct_curves(up.global_history, up.axial_strain)
 
@@ -403,20 +403,6 @@ def run(out: str | Path, cfg: DemMultiscaleConfig = DemMultiscaleConfig(), comm=
     }
     output.write_json(out / "summary.json", summary, comm)
     return summary
-
-
-def _on_root(comm, fn, what: str):
-    """:func:`on_root`, with the package's own errors raised as themselves on every rank, so
-    that a bad input or a failed calibration ends in its one-line message."""
-    def guarded():
-        try:
-            return fn(), None
-        except GranularMSError as exc:
-            return None, exc
-    value, error = on_root(comm, guarded, what)
-    if error is not None:
-        raise error
-    return value
 
 
 def _elastic_summary(up: Upscaled, cfg: DemMultiscaleConfig, probe: dict | None) -> dict:
