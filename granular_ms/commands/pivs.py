@@ -3,7 +3,11 @@
 Writes into ``--out DIR``: ``pivs.npz`` (every region, :func:`granular_ms.pivs.save_histories`),
 ``global.csv`` and ``cell_K.csv`` (one per cell, :func:`granular_ms.pivs.write_csv`), and
 ``pivs.png`` (μ and β versus γ, :func:`granular_ms.plots.plot_pivs`); with ``--elastic-below``
-also ``elastic.json``. Everything is computed before the first file is written.
+also ``elastic.json``. Everything is computed before the first file is written. The histories
+come from the upscaling pipeline of the ``dem`` and ``liggghts`` providers
+(:func:`granular_ms.micro.upscale.cell_histories`): ``--cells``, ``--reference``,
+``--increments``, ``--mu-cv``, ``--smooth``, ``--smooth-mu``, ``--elastic-range`` and
+``--elastic-fraction`` are its ``[provider]`` keys of the same names.
 
 Grain-scale data come from a *source* chosen with ``--from`` (default ``snapshots``: snapshot
 directories or files). A source is a :class:`Source` in :data:`SOURCES`: a loader

@@ -14,7 +14,8 @@ Configuration (the ``[provider]`` table)::
     cells = "octants"                    # or "grid:NX,NY,NZ" / "labels:FILE"
     mapping = "cell"                     # cell | nearest | sets
     drive = "local"                      # local | global γ
-    # optional: timestep_size, by, reference_stage, increments, mu_cv, smooth, smooth_mu, sets
+    # optional: timestep_size, by, reference_stage, increments, mu_cv, smooth, smooth_mu,
+    # elastic_range = "raw" | "hold", elastic_fraction, sets (as the dem provider)
 
 The dumps are read by :func:`granular_ms.liggghts.read_snapshots` (one snapshot per dumped
 timestep; the first is the reference), then averaged per cell as the DEM's snapshots are.
