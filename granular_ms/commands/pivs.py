@@ -7,7 +7,9 @@ also ``elastic.json``. Everything is computed before the first file is written. 
 come from the upscaling pipeline of the ``dem`` and ``liggghts`` providers
 (:func:`granular_ms.micro.upscale.cell_histories`): ``--cells``, ``--reference``,
 ``--increments``, ``--mu-cv``, ``--smooth``, ``--smooth-mu``, ``--elastic-range`` and
-``--elastic-fraction`` are its ``[provider]`` keys of the same names.
+``--elastic-fraction`` set its ``[provider]`` keys ``cells``, ``reference_stage``,
+``increments``, ``mu_cv``, ``smooth``, ``smooth_mu``, ``elastic_range`` and
+``elastic_fraction``.
 
 Grain-scale data come from a *source* chosen with ``--from`` (default ``snapshots``: snapshot
 directories or files). A source is a :class:`Source` in :data:`SOURCES`: a loader
