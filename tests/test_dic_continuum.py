@@ -16,6 +16,7 @@ import dolfinx  # noqa: E402,F401
 
 from granular_ms import providers  # noqa: E402
 from granular_ms.dic import output  # noqa: E402
+from granular_ms.dic.band import fit_plane  # noqa: E402
 from granular_ms.dic.analysis import analyse_dataset  # noqa: E402
 from granular_ms.dic.dataset import open_dataset  # noqa: E402
 from granular_ms.dic.synthesize import Spec, synthesize  # noqa: E402
@@ -110,12 +111,19 @@ def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
         values[: last_el + 1] = 0.0
         return lambda g: np.interp(g, g_st, values)
 
+    nn = np.sqrt(((centres[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2) + np.diag(np.full(len(centres), np.inf)))
+    spacing = float(np.median(nn.min(axis=1)))
+    point, normal, half = fit_plane(centres, in_band, spacing)
     split_calls = 0
     for query, mu, beta in field.calls:
         assert np.allclose(mu, beta + mu_cv, rtol=0, atol=1e-14)
         g = query.global_gamma
         d2 = ((query.points[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
         near_band = in_band[np.argmin(d2, axis=1)]
+        # beyond the measured region (farther than half an element diagonal from every
+        # centre) the band goes on along its fitted plane
+        beyond = np.sqrt(d2.min(axis=1)) > 0.5 * np.sqrt(3.0) * spacing
+        near_band = np.where(beyond, np.abs((query.points - point) @ normal) <= half, near_band)
         expected = np.where(near_band, curve("beta_band")(g), curve("beta_outside")(g))
         assert np.allclose(beta, expected, rtol=0, atol=1e-12)
         if g > g_st[split - 1]:
@@ -147,3 +155,34 @@ def test_fig9_brick_mesh_on_the_dic_element_centroids(experiment):
     assert np.hypot(hi[0], hi[1]) < a.specimen.radius
     with pytest.raises(ValueError, match="element centres"):
         meshes.dic_bricks(COMM, centres[:3])
+
+
+def test_the_model_strain_is_measured_over_the_dic_elements_as_the_experiment_is():
+    """StageRecorder: the mean strain over the quadrature points inside the DIC elements.
+    An elastic triaxial run is homogeneous, so over any set of elements it is the sample's,
+    with ε_s = q/(3G)."""
+    from granular_ms.continuum import meshes
+    from granular_ms.continuum.triaxial import Loading, Material, TriaxialSolver
+    from granular_ms.workflows.experiment_multiscale import StageRecorder
+
+    h = 0.002
+    axis = np.arange(-0.002, 0.0021, h)
+    centres = np.array(np.meshgrid(axis, axis, np.arange(0.004, 0.0161, h), indexing="ij")).reshape(3, -1).T
+    rec = StageRecorder(2, centres, np.full(3, h))
+    tagged = meshes.cylinder(COMM, 0.01, 0.02, size=0.004)
+    material = Material(3e6, 0.25)
+    solver = TriaxialSolver(tagged, material, Loading(100e3, 0.002, 2), providers.create("constant", mu=2.9, beta=0.0))
+    try:
+        records = solver.run(rec)
+    finally:
+        solver.close()
+    eps_s, eps_v = rec.region_curves()
+    assert eps_s.shape == (3,) and eps_s[0] == 0.0
+    last = records[-1]
+    assert eps_s[-1] == pytest.approx(last.eps_s, rel=1e-6)
+    assert eps_v[-1] == pytest.approx(last.eps_v, rel=1e-6)
+    assert eps_s[-1] == pytest.approx(last.q / (3 * material.shear_modulus), rel=1e-6)
+    # the region holds points of the central box only
+    inside = COMM.allreduce(int(rec._inside.sum()))
+    assert 0 < inside < COMM.allreduce(solver.points.n)
+    assert np.all(np.abs(solver.points.points[rec._inside, :2]) <= 0.003 + 1e-12)

@@ -181,3 +181,49 @@ def test_predicted_end_of_step_lookup(analysis_dir):
     assert beta == pytest.approx(f.curve("beta_all", g2 + 0.004) * np.ones(3))
     with pytest.raises(ValueError, match="global"):
         DicField.from_analysis(a, drive="local", predict=True)
+
+
+def _dipping_band_elements(dip=62.0, azimuth=30.0, thickness=0.003, h=0.001, radius=0.004, height=0.016):
+    """Element centres of a grid (spacing h) in a cylinder and the mask of a planar band."""
+    a, phi = np.radians(dip), np.radians(azimuth)
+    normal = np.array([np.sin(a) * np.cos(phi), np.sin(a) * np.sin(phi), np.cos(a)])
+    x = np.arange(-radius, radius + 1e-12, h)
+    z = np.arange(0.5 * h, height, h)
+    c = np.array(np.meshgrid(x, x, z, indexing="ij")).reshape(3, -1).T
+    c = c[np.hypot(c[:, 0], c[:, 1]) <= radius]
+    point = np.array([0.0, 0.0, 0.5 * height])
+    return c, np.abs((c - point) @ normal) <= 0.5 * thickness, point, normal
+
+
+def test_band_plane_fit_recovers_a_dipping_band():
+    from granular_ms.dic.band import fit_plane
+
+    c, band, point, normal = _dipping_band_elements()
+    p, n, half = fit_plane(c, band, 0.001)
+    assert np.degrees(np.arccos(abs(n @ normal))) < 1.0
+    assert abs((p - point) @ normal) < 1e-4
+    # a 3 mm band: its elements reach half an element beyond its centres
+    assert 0.0014 <= half <= 0.0016
+    assert fit_plane(c, np.zeros(len(c), bool), 0.001) is None
+    assert fit_plane(c, np.ones(len(c), bool), 0.001) is None
+
+
+def test_the_band_goes_on_along_its_plane_beyond_the_measured_region():
+    c, band, point, normal = _dipping_band_elements()
+    beta_band = np.array([0.0, 0.0, 0.3, 0.05, 0.0])
+    f = _field(centres=c, in_band=band, beta_band=beta_band)
+    nearest = _field(centres=c, in_band=band, beta_band=beta_band, extend="nearest")
+    # points at r = 5.5 mm, beyond the elements (r <= 4 mm): in the band's plane or not
+    rng = np.random.default_rng(1)
+    t, z = rng.uniform(0, 2 * np.pi, 2000), rng.uniform(0.001, 0.015, 2000)
+    far = np.column_stack([0.0055 * np.cos(t), 0.0055 * np.sin(t), z])
+    xi = (far - point) @ normal
+    assert np.array_equal(f.band_of(far)[np.abs(xi) < 0.0012], np.ones(int((np.abs(xi) < 0.0012).sum()), bool))
+    assert not f.band_of(far)[np.abs(xi) > 0.0025].any()
+    # the nearest element would bend the band: points in the plane taken as outside
+    assert not nearest.band_of(far)[np.abs(xi) < 0.0012].all()
+    # within the measured region both rules are the nearest element's
+    inside = c + 0.0003
+    assert np.array_equal(f.band_of(inside), nearest.band_of(inside))
+    with pytest.raises(ValueError, match="extend"):
+        _field(extend="sideways")

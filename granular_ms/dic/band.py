@@ -45,3 +45,43 @@ def identify_band(centres: np.ndarray, gamma: np.ndarray, specimen: Specimen,
                        f"{threshold:g} (largest {np.nanmax(gamma):.4g}); lower the threshold or "
                        "check the data (are the fields incremental or total?)")
     return band
+
+
+def fit_plane(centres: np.ndarray, in_band: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Mid-plane of a planar band: ``(point, unit normal, half-thickness)``, m, or None.
+
+    The DIC measures only a cropped part of the specimen; beyond it a planar band is taken to
+    go on along its own plane to the membrane and the platens. Each vertical column of
+    elements (``spacing`` apart, m) that crosses the whole band holds it over an interval of z
+    whose midpoint lies on the mid-plane, whatever the crop; the plane z = a + b x + c y is the
+    least-squares fit through those midpoints (principal axes of the band's centres would tilt
+    it: a dipping slab cut by vertical walls is a parallelogram). The half-thickness is the
+    mean half-interval, half an element added (unbiased for a band whose edges fall anywhere
+    between the centres), measured along the normal. None when fewer
+    than 3 columns cross the band (or for a vertical band).
+    """
+    centres = np.asarray(centres, float)
+    band = np.asarray(in_band, bool)
+    h = float(spacing)
+    if band.sum() < 3 or band.all() or not h > 0:
+        return None
+    keys = np.round(centres[:, :2] / h).astype(np.int64)
+    _, column = np.unique(keys, axis=0, return_inverse=True)
+    column = column.reshape(-1)
+    rows = []
+    for c in np.unique(column[band]):
+        members = column == c
+        z_all, z_band = centres[members, 2], centres[members & band, 2]
+        # a column whose band interval reaches the end of the data does not cross the band
+        if z_band.min() > z_all.min() and z_band.max() < z_all.max():
+            x, y = centres[members & band, :2].mean(axis=0)
+            rows.append((x, y, 0.5 * (z_band.min() + z_band.max()), 0.5 * (z_band.max() - z_band.min()) + 0.5 * h))
+    if len(rows) < 3:
+        return None
+    rows = np.array(rows)
+    design = np.column_stack([np.ones(len(rows)), rows[:, 0], rows[:, 1]])
+    (a, b, c), *_ = np.linalg.lstsq(design, rows[:, 2], rcond=None)
+    normal = np.array([-b, -c, 1.0]) / np.sqrt(1.0 + b * b + c * c)
+    x0, y0 = rows[:, 0].mean(), rows[:, 1].mean()
+    point = np.array([x0, y0, a + b * x0 + c * y0])
+    return point, normal, float(np.mean(rows[:, 3])) * float(normal[2])

@@ -10,7 +10,9 @@ The field answers from what ``granular-ms dic analyse`` found (or a
   increment that ends there, μ_k = μ_cv + β_k, Eq. 2.16), held beyond the last stage: μ and β
   change with every load step, not per stage;
 - a point whose nearest DIC element centre is a band element (of the whole specimen) follows
-  the band curve ``beta_band``, any other point ``beta_outside``; both equal ``beta_all`` (the
+  the band curve ``beta_band``, any other point ``beta_outside``; beyond the region the DIC
+  measures (it is cropped away from the membrane and the platens), a point follows the band
+  curve when it lies within the band's fitted plane and thickness (``extend="plane"``); both equal ``beta_all`` (the
   homogeneous response) before the localisation stage ``split_stage``, so the split is
   continuous too;
 - μ = β + μ_cv (Eq. 2.16).
@@ -31,11 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
+from granular_ms.dic.band import fit_plane
 from granular_ms.providers.base import Drive, PointQuery, driving_gamma
 
 log = logging.getLogger(__name__)
 
 FRAMES = ("specimen", "dic")
+#: How the band goes on beyond the measured region: along its fitted plane, or as the nearest element.
+EXTENSIONS = ("plane", "nearest")
 
 
 def _filled(values: np.ndarray, name: str, source: str) -> np.ndarray:
@@ -73,6 +78,7 @@ class DicField:
             the stress measured at a scan lies on the cone of the increment ending there; the
             start-of-step value would lag the curves by a step. Global drive only; the field
             then remembers the γ of the last step it was asked about (one field per run).
+        extend: the band beyond the measured region, ``"plane"`` or ``"nearest"`` (:meth:`band_of`).
     """
 
     centres: np.ndarray
@@ -89,6 +95,8 @@ class DicField:
     split_stage: int | None = None
     outside_flowing: np.ndarray | None = None
     predict: bool = False
+    extend: str = "plane"
+    onset: str = "linear"
 
     def __post_init__(self):
         from scipy.spatial import cKDTree
@@ -128,6 +136,13 @@ class DicField:
             object.__setattr__(self, key, value)
         object.__setattr__(self, "split_stage", split)
         object.__setattr__(self, "_tree", cKDTree(centres))
+        if self.extend not in EXTENSIONS:
+            raise ValueError(f"{name}: extend must be one of {EXTENSIONS}, found {self.extend!r}")
+        # one DIC element: the median distance between neighbouring centres
+        spacing = float(np.median(self._tree.query(centres, k=2)[0][:, 1])) if len(centres) > 1 else 0.0
+        object.__setattr__(self, "_reach", 0.5 * np.sqrt(3.0) * spacing)
+        plane = fit_plane(centres, in_band, spacing) if self.extend == "plane" and spacing > 0 else None
+        object.__setattr__(self, "_plane", plane)
         flowing = np.ones(n + 1, bool) if self.outside_flowing is None else np.asarray(self.outside_flowing, bool)
         if flowing.shape != (n + 1,):
             raise ValueError(f"{name}: outside_flowing must have shape ({n + 1},)")
@@ -199,7 +214,15 @@ class DicField:
         knots = self._knots
         # knots must increase: drop a stage whose increment has no shear at all
         keep = np.concatenate([[True], np.diff(knots) > 0])
-        return np.interp(np.asarray(gamma, float), knots[keep], values[keep])
+        x, y = knots[keep], values[keep]
+        split = int(self.split_stage)
+        if name == "beta_band" and self.onset == "jump" and split < knots.size:
+            # the band carried the whole localisation increment at that increment's β: the
+            # band curve steps from the homogeneous β to it where the increment starts
+            at = int(np.searchsorted(x, knots[split - 1], side="right"))
+            x = np.insert(x, at, knots[split - 1])
+            y = np.insert(y, at, values[split])
+        return np.interp(np.asarray(gamma, float), x, y)
 
     def stage_of(self, gamma: np.ndarray) -> np.ndarray:
         """DIC stage whose increment (γ_{k−1}, γ_k] holds ``gamma`` (clipped to 1..N)."""
@@ -207,9 +230,23 @@ class DicField:
         return np.clip(np.searchsorted(self.gamma[1:], np.asarray(gamma, float), side="left") + 1, 1, n)
 
     def band_of(self, points: np.ndarray) -> np.ndarray:
-        """``(n,)`` true where the nearest DIC element centre is a band element."""
-        _, idx = self._tree.query(np.asarray(points, float))
-        return self.in_band[idx]
+        """``(n,)`` true for points of the band.
+
+        Within the measured region (a DIC element centre within half an element diagonal):
+        where the nearest element is a band element. Beyond it (the DIC crops the specimen
+        away from the membrane and the platens), with ``extend="plane"``: within the band's
+        fitted mid-plane and thickness (:func:`granular_ms.dic.band.fit_plane`), since the
+        nearest cropped element would bend a dipping band into a vertical one there;
+        ``extend="nearest"``: the nearest element everywhere.
+        """
+        points = np.asarray(points, float)
+        d, idx = self._tree.query(points)
+        band = self.in_band[idx]
+        if self._plane is not None:
+            point, normal, half = self._plane
+            beyond = d > self._reach
+            band = np.where(beyond, np.abs((points - point) @ normal) <= half, band)
+        return band
 
     def _predicted(self, query: PointQuery) -> float:
         """End-of-step γ from this step's start and the previous step's (see ``predict``)."""

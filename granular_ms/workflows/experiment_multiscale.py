@@ -24,8 +24,10 @@
    predicted end of each step, homogeneous before the localisation stage, band / outside by
    location from it on), on all ranks.
 4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
-   DIC's average strain) and of the model (volume averages), relative L2 difference on the
-   common ε_s range (also q versus axial strain against the full load curve), peak and final
+   DIC's average strain over its kept elements) and of the model (volume-average q; ε_s and
+   ε_v of its average strain over the same elements, :class:`StageRecorder`), relative L2
+   difference on the common ε_s range (also q versus axial strain against the full load
+   curve, and versus the whole sample's ε_s), peak and final
    q of both and q at every stage; the band: the model's accumulated ε_s at the DIC element
    centres (nearest quadrature point) against the experiment's at stage ``map_stage``, the
    overlap (intersection over union) of the regions where it exceeds ``threshold`` and the
@@ -211,18 +213,54 @@ class MeasuredRegionDrive:
 
 
 class StageRecorder:
-    """Solver writer: the global γ after every step, and the point γ at one step (rank-local)."""
+    """Solver writer: after every step the global γ and the mean strain of the region the DIC
+    measures; the point γ at one step (rank-local).
 
-    def __init__(self, map_step: int):
+    The experiment's ε_s and ε_v are those of the DIC's average strain over its kept elements,
+    a cropped part of the specimen where a band fills a larger share than in the whole of it
+    (default set: 41 % of the elements). The model is measured the same way: the volume
+    average of its strain over the quadrature points inside those elements (boxes of one node
+    spacing around the element centres), summed over all ranks.
+    """
+
+    def __init__(self, map_step: int, centres: np.ndarray | None = None, spacing=None):
         self.map_step = int(map_step)
         self.global_gamma: list[float] = []
+        self.region_strain: list[np.ndarray] = []
         self.points = self.gamma = None
+        self._centres = None if centres is None else np.asarray(centres, float)
+        self._spacing = None if spacing is None else np.asarray(spacing, float)
+        self._inside = None
+
+    def _region(self, solver) -> np.ndarray:
+        from scipy.spatial import cKDTree
+
+        if self._inside is None:
+            tree = cKDTree(self._centres / self._spacing)
+            d, _ = tree.query(solver.points.points / self._spacing, p=np.inf)
+            self._inside = d <= 0.5
+        return self._inside
 
     def write(self, solver, step: int) -> None:
         self.global_gamma.append(float(solver.global_gamma))
+        if self._centres is not None:
+            inside = self._region(solver)
+            w = solver.points.volumes[inside]
+            local = np.concatenate([np.tensordot(w, solver.eps[inside], axes=(0, 0)), [w.sum()]])
+            total = solver.comm.allreduce(local)
+            self.region_strain.append(total[:-1] / total[-1] if total[-1] > 0 else np.full(6, np.nan))
         if step == self.map_step:
             self.points = solver.points.points.copy()
             self.gamma = solver.gamma.copy()
+
+    def region_curves(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """ε_s and ε_v of the measured region after steps 0..N, or None without a region."""
+        from granular_ms import tensors
+
+        if not self.region_strain:
+            return None
+        eps = np.array(self.region_strain)
+        return tensors.deviatoric_strain(eps), tensors.volumetric_strain(eps)
 
 
 def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None:
@@ -266,7 +304,8 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     solver = TriaxialSolver(tagged, Material(c.shear_modulus, c.poisson), loading, field,
                             SolverOptions(linear=cfg.linear_solver))
     map_stage = min(int(cfg.map_stage), a.num_stages)
-    recorder = StageRecorder(map_stage * int(cfg.steps_per_stage))
+    recorder = StageRecorder(map_stage * int(cfg.steps_per_stage), a.specimen.to_local(a.centres),
+                             a.grid.spacing)
     try:
         solver.run(recorder)
         summary = summarise(solver, time.perf_counter() - t0)
@@ -353,11 +392,13 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
     if comm.rank == 0:
         points, gamma = np.concatenate(pts), np.concatenate(gam)
         exp = experiment_curves(a)
-        es = np.array([r.eps_s for r in records])
+        # the model's strains measured as the DIC measures the experiment's (StageRecorder)
+        es, ev = rec.region_curves()
+        es_sample = np.array([r.eps_s for r in records])
         q = np.array([r.q for r in records])
-        ev = np.array([r.eps_v for r in records])
         ea = np.array([r.eps_a for r in records])
         d_q = relative_l2(exp["eps_s"], exp["q"], es, q)
+        d_qs = relative_l2(exp["eps_s"], exp["q"], es_sample, q)
         d_qa = relative_l2(-a.curve.axial_strain, a.curve.q, -ea, q)
         d_v = relative_l2(exp["eps_s"], exp["eps_v"], es, ev)
         stage = min(int(cfg.map_stage), a.num_stages)
@@ -411,6 +452,10 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
                             "dropped_nodes": a.cropping.report["dropped_nodes"]},
             "comparison": {"relative_l2_q": d_q.relative_l2, "eps_s_range": [d_q.x_lo, d_q.x_hi],
                            "relative_l2_q_axial": d_qa.relative_l2,
+                           "relative_l2_q_sample_strain": d_qs.relative_l2,
+                           "final_eps_s_experiment": float(exp["eps_s"][-1]),
+                           "final_eps_s_multiscale": float(es[-1]),
+                           "final_eps_s_multiscale_sample": float(es_sample[-1]),
                            "relative_l2_eps_v": d_v.relative_l2,
                            "peak_q_experiment": float(np.max(a.curve.q)), "peak_q_multiscale": float(q.max()),
                            "final_q_experiment": float(exp["q"][-1]), "final_q_multiscale": float(q[-1]),
