@@ -25,10 +25,10 @@ REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
 #: What the reduced case gives on the default set and on the second family
 #: (tests/dic_family_b.py), checked by tests/test_demo_experiment_multiscale.py.
 PINNED = {
-    "default": {"relative_l2_q": 0.0735324, "peak_q_multiscale": 456656.5,
-                "final_q_multiscale": 376341.7, "band_overlap": 0.5877, "mean_eps_s_model": 0.153928},
-    "family_b": {"relative_l2_q": 0.1108085, "peak_q_multiscale": 690632.9,
-                 "final_q_multiscale": 690632.9, "band_overlap": 0.2427, "mean_eps_s_model": 0.141403},
+    "default": {"relative_l2_q": 0.0392208, "peak_q_multiscale": 455426.3,
+                "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
+    "family_b": {"relative_l2_q": 0.1064946, "peak_q_multiscale": 703410.8,
+                 "final_q_multiscale": 703410.8, "band_overlap": 0.1237, "mean_eps_s_model": 0.13674},
 }
 
 

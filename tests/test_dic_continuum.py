@@ -106,10 +106,15 @@ def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
 
     def curve(name):
         # the provider's curves, rebuilt from the files: zero through the elastic stages,
-        # homogeneous before the localisation stage, linear between the stage values
+        # homogeneous before the localisation stage, linear between the stage values; the
+        # band at its localisation increment's value from that increment's start
         values = np.where(np.arange(len(g_st)) < split, band["beta_all"], band[name])
         values[: last_el + 1] = 0.0
-        return lambda g: np.interp(g, g_st, values)
+        if name != "beta_band":
+            return lambda g: np.interp(g, g_st, values)
+        x = np.concatenate([[g_st[split - 1]], g_st[split:]])
+        y = np.concatenate([[values[split]], values[split:]])
+        return lambda g: np.interp(g, x, y) if g > g_st[split - 1] else np.interp(g, g_st, values)
 
     nn = np.sqrt(((centres[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2) + np.diag(np.full(len(centres), np.inf)))
     spacing = float(np.median(nn.min(axis=1)))

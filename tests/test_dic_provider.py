@@ -46,9 +46,11 @@ def test_homogeneous_before_the_peak_split_after():
     mu, beta = f(_query(pts, 0.02))  # the end of stage 2, the peak stage
     assert beta == pytest.approx([0.3, 0.3, 0.3])
     assert np.allclose(mu, beta + 1.2)
-    mu, beta = f(_query(pts, 0.03))  # within stage 3: the nearest element decides the curve
-    assert beta == pytest.approx([0.3, 0.275, 0.3])
+    mu, beta = f(_query(pts, 0.03))  # within stage 3: the nearest element decides the curve,
+    assert beta == pytest.approx([0.3, 0.25, 0.3])  # the band at its localisation increment's β
     assert np.allclose(mu, beta + 1.2)
+    mu, beta = f(_query(pts, 0.06))  # within stage 4: linear between the band's stage values
+    assert beta == pytest.approx([0.3, 0.125, 0.3])
     _, beta = f(_query(pts, 0.5))  # beyond the last stage: held (critical state in the band)
     assert beta == pytest.approx([0.3, 0.0, 0.3])
 
@@ -157,17 +159,32 @@ def test_beta_is_continuous_in_gamma_and_passes_through_the_stage_values(analysi
     for k in range(last_el + 1, a.num_stages + 1):
         for name in ("beta_all", "beta_band", "beta_outside"):
             assert f.curve(name, g[k]) == pytest.approx(getattr(f, name)[k], abs=1e-12)
-    # no plateaus: within a plastic stage beta takes as many values as it is sampled at
-    k = last_el + 2
-    inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
-    assert np.unique(f.curve("beta_band", inside)).size == inside.size
-    # no jump anywhere: the largest change between neighbouring samples shrinks with the step
+    # no plateaus: within a plastic stage beta takes as many values as it is sampled at, but
+    # for the band at its localisation stage, which it carried at one beta throughout
+    split = a.split_stage
+    for k in range(last_el + 2, a.num_stages + 1):
+        inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
+        for name in ("beta_all", "beta_band"):
+            n_values = np.unique(f.curve(name, inside)).size
+            if name == "beta_band" and k == split:
+                assert n_values == 1 and f.curve(name, inside[0]) == pytest.approx(f.beta_band[split])
+            elif abs(getattr(f, name)[k] - getattr(f, name)[k - 1]) > 1e-9:
+                assert n_values == inside.size
+    # no jump but the band's at the start of the localisation increment: the largest change
+    # between neighbouring samples shrinks with the step
     fine = np.linspace(0, g[-1], 20001)
-    assert np.abs(np.diff(f.curve("beta_band", fine))).max() < 1e-3
-    # before the localisation stage the band follows the homogeneous curve
-    pre = np.linspace(0, g[a.split_stage - 1], 50)
+    for name in ("beta_all", "beta_outside"):
+        assert np.abs(np.diff(f.curve(name, fine))).max() < 1e-3
+    jump = np.abs(np.diff(f.curve("beta_band", fine)))
+    assert np.sort(jump)[-2] < 1e-3
+    assert jump.max() == pytest.approx(abs(f.beta_band[split] - f.curve("beta_all", g[split - 1])), abs=1e-3)
+    # up to the localisation stage the band follows the homogeneous curve
+    pre = np.linspace(0, g[split - 1], 50)
     assert np.allclose(f.curve("beta_band", pre), f.curve("beta_all", pre))
     assert np.allclose(f.curve("beta_outside", pre), f.curve("beta_all", pre))
+    linear = DicField.from_analysis(a)
+    object.__setattr__(linear, "onset", "linear")
+    assert np.abs(np.diff(linear.curve("beta_band", fine))).max() < 1e-3
 
 
 def test_predicted_end_of_step_lookup(analysis_dir):

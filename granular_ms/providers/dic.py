@@ -9,12 +9,14 @@ The field answers from what ``granular-ms dic analyse`` found (or a
   plastic stage's β at the stage's γ_k (the stress measured at a scan is on the cone of the
   increment that ends there, μ_k = μ_cv + β_k, Eq. 2.16), held beyond the last stage: μ and β
   change with every load step, not per stage;
+- at the localisation stage the band curve steps, where the stage's increment starts, from the
+  homogeneous β to the band's β of that increment (the band carried all of it), and holds it
+  to the stage's end (``onset="jump"``; ``"linear"`` runs linearly from the homogeneous β);
 - a point whose nearest DIC element centre is a band element (of the whole specimen) follows
   the band curve ``beta_band``, any other point ``beta_outside``; beyond the region the DIC
   measures (it is cropped away from the membrane and the platens), a point follows the band
-  curve when it lies within the band's fitted plane and thickness (``extend="plane"``); both equal ``beta_all`` (the
-  homogeneous response) before the localisation stage ``split_stage``, so the split is
-  continuous too;
+  curve when it lies within the band's fitted plane and thickness (``extend="plane"``); both
+  equal ``beta_all`` (the homogeneous response) before the localisation stage ``split_stage``;
 - μ = β + μ_cv (Eq. 2.16).
 
 The FE mesh may be the DIC brick mesh or a gmsh cylinder: points are matched by location.
@@ -41,6 +43,8 @@ log = logging.getLogger(__name__)
 FRAMES = ("specimen", "dic")
 #: How the band goes on beyond the measured region: along its fitted plane, or as the nearest element.
 EXTENSIONS = ("plane", "nearest")
+#: How the band curve starts at the localisation stage (:class:`DicField`).
+ONSETS = ("jump", "linear")
 
 
 def _filled(values: np.ndarray, name: str, source: str) -> np.ndarray:
@@ -79,6 +83,9 @@ class DicField:
             start-of-step value would lag the curves by a step. Global drive only; the field
             then remembers the γ of the last step it was asked about (one field per run).
         extend: the band beyond the measured region, ``"plane"`` or ``"nearest"`` (:meth:`band_of`).
+        onset: ``"jump"``: the band curve steps, where the localisation increment starts, from
+            the homogeneous β to that increment's band β (the band carried the whole increment)
+            and holds it to the increment's end; ``"linear"``: linear from the homogeneous β.
     """
 
     centres: np.ndarray
@@ -96,7 +103,7 @@ class DicField:
     outside_flowing: np.ndarray | None = None
     predict: bool = False
     extend: str = "plane"
-    onset: str = "linear"
+    onset: str = "jump"
 
     def __post_init__(self):
         from scipy.spatial import cKDTree
@@ -136,6 +143,8 @@ class DicField:
             object.__setattr__(self, key, value)
         object.__setattr__(self, "split_stage", split)
         object.__setattr__(self, "_tree", cKDTree(centres))
+        if self.onset not in ONSETS:
+            raise ValueError(f"{name}: onset must be one of {ONSETS}, found {self.onset!r}")
         if self.extend not in EXTENSIONS:
             raise ValueError(f"{name}: extend must be one of {EXTENSIONS}, found {self.extend!r}")
         # one DIC element: the median distance between neighbouring centres
@@ -207,22 +216,30 @@ class DicField:
         """γ of the curve knots, one per stage 0..N (module docstring)."""
         return self.gamma.copy()
 
-    def curve(self, name: str, gamma: np.ndarray) -> np.ndarray:
-        """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``."""
+    def curve(self, name: str, gamma: np.ndarray, localised=None) -> np.ndarray:
+        """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``.
+
+        ``localised`` (bool or array): whether the band has formed, for the band curve with
+        ``onset="jump"``; by default where ``gamma`` is past the localisation increment's start.
+        """
         values = getattr(self, name).copy()
         values[: self.last_elastic + 1] = 0.0
         knots = self._knots
         # knots must increase: drop a stage whose increment has no shear at all
         keep = np.concatenate([[True], np.diff(knots) > 0])
-        x, y = knots[keep], values[keep]
+        gamma = np.asarray(gamma, float)
+        out = np.interp(gamma, knots[keep], values[keep])
         split = int(self.split_stage)
         if name == "beta_band" and self.onset == "jump" and split < knots.size:
-            # the band carried the whole localisation increment at that increment's β: the
-            # band curve steps from the homogeneous β to it where the increment starts
-            at = int(np.searchsorted(x, knots[split - 1], side="right"))
-            x = np.insert(x, at, knots[split - 1])
-            y = np.insert(y, at, values[split])
-        return np.interp(np.asarray(gamma, float), x, y)
+            # the band carried the whole localisation increment at that increment's β: past
+            # the increment's start the curve runs from that value, held to the increment's end
+            start = knots[split - 1]
+            x = np.concatenate([[start], knots[split:]])
+            y = np.concatenate([[values[split]], values[split:]])
+            rising = np.concatenate([[True], np.diff(x) > 0])
+            formed = gamma > start if localised is None else np.asarray(localised, bool)
+            out = np.where(formed, np.interp(np.maximum(gamma, start), x[rising], y[rising]), out)
+        return out
 
     def stage_of(self, gamma: np.ndarray) -> np.ndarray:
         """DIC stage whose increment (γ_{k−1}, γ_k] holds ``gamma`` (clipped to 1..N)."""
@@ -256,12 +273,18 @@ class DicField:
         return g if previous is None else g + max(g - previous, 0.0)
 
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
+        localised = None
         if self.predict:
-            g = np.full(len(query.gamma), self._predicted(query))
+            end = self._predicted(query)
+            g = np.full(len(query.gamma), end)
+            # a step belongs to the localisation stage when most of it lies past the stage's
+            # start: its predicted midpoint, not its predicted end, which may overshoot the
+            # peak stage's end on coarse steps
+            localised = 0.5 * (float(query.global_gamma) + end) > self._knots[int(self.split_stage) - 1]
         else:
             g = driving_gamma(self, query)
         band = self.band_of(query.points)
-        beta = np.where(band, self.curve("beta_band", g), self.curve("beta_outside", g))
+        beta = np.where(band, self.curve("beta_band", g, localised), self.curve("beta_outside", g))
         return beta + self.mu_cv, beta
 
 

@@ -122,11 +122,13 @@ def hostun_spec(spacing: int = 50, seed: int = 0):
     plastic stages of 0.025 axial strain (β = 0.11, 0.32) bring the peak (μ ≈ 1.82,
     q ≈ 463 kPa) near 0.094; then 4 stages of a 3 mm band dipping 65°, the last at critical
     state (β = 0). The load after the peak is the band's slab limit
-    (:mod:`granular_ms.dic.slab`), 447 kPa down to 379 kPa at critical state: a Drucker–Prager
+    (:mod:`granular_ms.dic.slab`), 406 kPa down to 379 kPa at critical state: a Drucker–Prager
     band with μ_cv = 1.5 cannot carry less at any dip (the homogeneous flow stress of μ_cv,
     300 kPa, is out of its reach), and 65° is the dip where it softens most. Its β falls from
-    0.32 to 0.07 as the band forms (the band flows below the peak only for β below about 0.08
-    at this dip), then to 0.044, 0.020 and 0 at critical state.
+    0.32 to 0.03 as the band forms, then to 0.015, 0.007 and 0 at critical state: the cylinder
+    with these PIVs carries 7–13 % less than the slab limit of a more dilatant band, since its
+    outside, at the peak's friction, yields where the band meets the boundary
+    (docs/dic-calibration.md §7, ``benchmarks/band_capacity.py``).
     """
     from granular_ms.dic.synthesize import Spec
 
@@ -134,7 +136,7 @@ def hostun_spec(spacing: int = 50, seed: int = 0):
                 mu_cv=1.5, elastic_stages=2, hardening_stages=2, hardening_increment=-0.025,
                 band_stages=4, band_increment=0.05, band_dip=65.0, band_thickness=0.003,
                 beta_gamma=(0.0, 0.036, 0.05, 0.073, 0.12, 0.17, 0.25),
-                beta_values=(0.0, 0.33, 0.1, 0.07, 0.045, 0.02, 0.0),
+                beta_values=(0.0, 0.33, 0.1, 0.03, 0.015, 0.007, 0.0),
                 band_load="slab", spacing=int(spacing), seed=int(seed))
 
 
