@@ -46,9 +46,11 @@ def test_homogeneous_before_the_peak_split_after():
     mu, beta = f(_query(pts, 0.02))  # the end of stage 2, the peak stage
     assert beta == pytest.approx([0.3, 0.3, 0.3])
     assert np.allclose(mu, beta + 1.2)
-    mu, beta = f(_query(pts, 0.03))  # within stage 3: the nearest element decides the curve
-    assert beta == pytest.approx([0.3, 0.275, 0.3])
+    mu, beta = f(_query(pts, 0.03))  # within stage 3: the nearest element decides the curve,
+    assert beta == pytest.approx([0.3, 0.25, 0.3])  # the band at its localisation increment's β
     assert np.allclose(mu, beta + 1.2)
+    mu, beta = f(_query(pts, 0.06))  # within stage 4: linear between the band's stage values
+    assert beta == pytest.approx([0.3, 0.125, 0.3])
     _, beta = f(_query(pts, 0.5))  # beyond the last stage: held (critical state in the band)
     assert beta == pytest.approx([0.3, 0.0, 0.3])
 
@@ -157,17 +159,32 @@ def test_beta_is_continuous_in_gamma_and_passes_through_the_stage_values(analysi
     for k in range(last_el + 1, a.num_stages + 1):
         for name in ("beta_all", "beta_band", "beta_outside"):
             assert f.curve(name, g[k]) == pytest.approx(getattr(f, name)[k], abs=1e-12)
-    # no plateaus: within a plastic stage beta takes as many values as it is sampled at
-    k = last_el + 2
-    inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
-    assert np.unique(f.curve("beta_band", inside)).size == inside.size
-    # no jump anywhere: the largest change between neighbouring samples shrinks with the step
+    # no plateaus: within a plastic stage beta takes as many values as it is sampled at, but
+    # for the band at its localisation stage, which it carried at one beta throughout
+    split = a.split_stage
+    for k in range(last_el + 2, a.num_stages + 1):
+        inside = np.linspace(g[k - 1], g[k], 9)[1:-1]
+        for name in ("beta_all", "beta_band"):
+            n_values = np.unique(f.curve(name, inside)).size
+            if name == "beta_band" and k == split:
+                assert n_values == 1 and f.curve(name, inside[0]) == pytest.approx(f.beta_band[split])
+            elif abs(getattr(f, name)[k] - getattr(f, name)[k - 1]) > 1e-9:
+                assert n_values == inside.size
+    # no jump but the band's at the start of the localisation increment: the largest change
+    # between neighbouring samples shrinks with the step
     fine = np.linspace(0, g[-1], 20001)
-    assert np.abs(np.diff(f.curve("beta_band", fine))).max() < 1e-3
-    # before the localisation stage the band follows the homogeneous curve
-    pre = np.linspace(0, g[a.split_stage - 1], 50)
+    for name in ("beta_all", "beta_outside"):
+        assert np.abs(np.diff(f.curve(name, fine))).max() < 1e-3
+    jump = np.abs(np.diff(f.curve("beta_band", fine)))
+    assert np.sort(jump)[-2] < 1e-3
+    assert jump.max() == pytest.approx(abs(f.beta_band[split] - f.curve("beta_all", g[split - 1])), abs=1e-3)
+    # up to the localisation stage the band follows the homogeneous curve
+    pre = np.linspace(0, g[split - 1], 50)
     assert np.allclose(f.curve("beta_band", pre), f.curve("beta_all", pre))
     assert np.allclose(f.curve("beta_outside", pre), f.curve("beta_all", pre))
+    linear = DicField.from_analysis(a)
+    object.__setattr__(linear, "onset", "linear")
+    assert np.abs(np.diff(linear.curve("beta_band", fine))).max() < 1e-3
 
 
 def test_predicted_end_of_step_lookup(analysis_dir):
@@ -181,3 +198,49 @@ def test_predicted_end_of_step_lookup(analysis_dir):
     assert beta == pytest.approx(f.curve("beta_all", g2 + 0.004) * np.ones(3))
     with pytest.raises(ValueError, match="global"):
         DicField.from_analysis(a, drive="local", predict=True)
+
+
+def _dipping_band_elements(dip=62.0, azimuth=30.0, thickness=0.003, h=0.001, radius=0.004, height=0.016):
+    """Element centres of a grid (spacing h) in a cylinder and the mask of a planar band."""
+    a, phi = np.radians(dip), np.radians(azimuth)
+    normal = np.array([np.sin(a) * np.cos(phi), np.sin(a) * np.sin(phi), np.cos(a)])
+    x = np.arange(-radius, radius + 1e-12, h)
+    z = np.arange(0.5 * h, height, h)
+    c = np.array(np.meshgrid(x, x, z, indexing="ij")).reshape(3, -1).T
+    c = c[np.hypot(c[:, 0], c[:, 1]) <= radius]
+    point = np.array([0.0, 0.0, 0.5 * height])
+    return c, np.abs((c - point) @ normal) <= 0.5 * thickness, point, normal
+
+
+def test_band_plane_fit_recovers_a_dipping_band():
+    from granular_ms.dic.band import fit_plane
+
+    c, band, point, normal = _dipping_band_elements()
+    p, n, half = fit_plane(c, band, 0.001)
+    assert np.degrees(np.arccos(abs(n @ normal))) < 1.0
+    assert abs((p - point) @ normal) < 1e-4
+    # a 3 mm band: its elements reach half an element beyond its centres
+    assert 0.0014 <= half <= 0.0016
+    assert fit_plane(c, np.zeros(len(c), bool), 0.001) is None
+    assert fit_plane(c, np.ones(len(c), bool), 0.001) is None
+
+
+def test_the_band_goes_on_along_its_plane_beyond_the_measured_region():
+    c, band, point, normal = _dipping_band_elements()
+    beta_band = np.array([0.0, 0.0, 0.3, 0.05, 0.0])
+    f = _field(centres=c, in_band=band, beta_band=beta_band)
+    nearest = _field(centres=c, in_band=band, beta_band=beta_band, extend="nearest")
+    # points at r = 5.5 mm, beyond the elements (r <= 4 mm): in the band's plane or not
+    rng = np.random.default_rng(1)
+    t, z = rng.uniform(0, 2 * np.pi, 2000), rng.uniform(0.001, 0.015, 2000)
+    far = np.column_stack([0.0055 * np.cos(t), 0.0055 * np.sin(t), z])
+    xi = (far - point) @ normal
+    assert np.array_equal(f.band_of(far)[np.abs(xi) < 0.0012], np.ones(int((np.abs(xi) < 0.0012).sum()), bool))
+    assert not f.band_of(far)[np.abs(xi) > 0.0025].any()
+    # the nearest element would bend the band: points in the plane taken as outside
+    assert not nearest.band_of(far)[np.abs(xi) < 0.0012].all()
+    # within the measured region both rules are the nearest element's
+    inside = c + 0.0003
+    assert np.array_equal(f.band_of(inside), nearest.band_of(inside))
+    with pytest.raises(ValueError, match="extend"):
+        _field(extend="sideways")

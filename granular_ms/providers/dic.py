@@ -9,10 +9,14 @@ The field answers from what ``granular-ms dic analyse`` found (or a
   plastic stage's β at the stage's γ_k (the stress measured at a scan is on the cone of the
   increment that ends there, μ_k = μ_cv + β_k, Eq. 2.16), held beyond the last stage: μ and β
   change with every load step, not per stage;
+- at the localisation stage the band curve steps, where the stage's increment starts, from the
+  homogeneous β to the band's β of that increment (the band carried all of it), and holds it
+  to the stage's end (``onset="jump"``; ``"linear"`` runs linearly from the homogeneous β);
 - a point whose nearest DIC element centre is a band element (of the whole specimen) follows
-  the band curve ``beta_band``, any other point ``beta_outside``; both equal ``beta_all`` (the
-  homogeneous response) before the localisation stage ``split_stage``, so the split is
-  continuous too;
+  the band curve ``beta_band``, any other point ``beta_outside``; beyond the region the DIC
+  measures (it is cropped away from the membrane and the platens), a point follows the band
+  curve when it lies within the band's fitted plane and thickness (``extend="plane"``); both
+  equal ``beta_all`` (the homogeneous response) before the localisation stage ``split_stage``;
 - μ = β + μ_cv (Eq. 2.16).
 
 The FE mesh may be the DIC brick mesh or a gmsh cylinder: points are matched by location.
@@ -31,11 +35,16 @@ from pathlib import Path
 
 import numpy as np
 
+from granular_ms.dic.band import fit_plane
 from granular_ms.providers.base import Drive, PointQuery, driving_gamma
 
 log = logging.getLogger(__name__)
 
 FRAMES = ("specimen", "dic")
+#: How the band goes on beyond the measured region: along its fitted plane, or as the nearest element.
+EXTENSIONS = ("plane", "nearest")
+#: How the band curve starts at the localisation stage (:class:`DicField`).
+ONSETS = ("jump", "linear")
 
 
 def _filled(values: np.ndarray, name: str, source: str) -> np.ndarray:
@@ -73,6 +82,10 @@ class DicField:
             the stress measured at a scan lies on the cone of the increment ending there; the
             start-of-step value would lag the curves by a step. Global drive only; the field
             then remembers the γ of the last step it was asked about (one field per run).
+        extend: the band beyond the measured region, ``"plane"`` or ``"nearest"`` (:meth:`band_of`).
+        onset: ``"jump"``: the band curve steps, where the localisation increment starts, from
+            the homogeneous β to that increment's band β (the band carried the whole increment)
+            and holds it to the increment's end; ``"linear"``: linear from the homogeneous β.
     """
 
     centres: np.ndarray
@@ -89,6 +102,8 @@ class DicField:
     split_stage: int | None = None
     outside_flowing: np.ndarray | None = None
     predict: bool = False
+    extend: str = "plane"
+    onset: str = "jump"
 
     def __post_init__(self):
         from scipy.spatial import cKDTree
@@ -128,6 +143,15 @@ class DicField:
             object.__setattr__(self, key, value)
         object.__setattr__(self, "split_stage", split)
         object.__setattr__(self, "_tree", cKDTree(centres))
+        if self.onset not in ONSETS:
+            raise ValueError(f"{name}: onset must be one of {ONSETS}, found {self.onset!r}")
+        if self.extend not in EXTENSIONS:
+            raise ValueError(f"{name}: extend must be one of {EXTENSIONS}, found {self.extend!r}")
+        # one DIC element: the median distance between neighbouring centres
+        spacing = float(np.median(self._tree.query(centres, k=2)[0][:, 1])) if len(centres) > 1 else 0.0
+        object.__setattr__(self, "_reach", 0.5 * np.sqrt(3.0) * spacing)
+        plane = fit_plane(centres, in_band, spacing) if self.extend == "plane" and spacing > 0 else None
+        object.__setattr__(self, "_plane", plane)
         flowing = np.ones(n + 1, bool) if self.outside_flowing is None else np.asarray(self.outside_flowing, bool)
         if flowing.shape != (n + 1,):
             raise ValueError(f"{name}: outside_flowing must have shape ({n + 1},)")
@@ -192,14 +216,30 @@ class DicField:
         """γ of the curve knots, one per stage 0..N (module docstring)."""
         return self.gamma.copy()
 
-    def curve(self, name: str, gamma: np.ndarray) -> np.ndarray:
-        """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``."""
+    def curve(self, name: str, gamma: np.ndarray, localised=None) -> np.ndarray:
+        """β of curve ``name`` (``beta_all``, ``beta_band``, ``beta_outside``) at ``gamma``.
+
+        ``localised`` (bool or array): whether the band has formed, for the band curve with
+        ``onset="jump"``; by default where ``gamma`` is past the localisation increment's start.
+        """
         values = getattr(self, name).copy()
         values[: self.last_elastic + 1] = 0.0
         knots = self._knots
         # knots must increase: drop a stage whose increment has no shear at all
         keep = np.concatenate([[True], np.diff(knots) > 0])
-        return np.interp(np.asarray(gamma, float), knots[keep], values[keep])
+        gamma = np.asarray(gamma, float)
+        out = np.interp(gamma, knots[keep], values[keep])
+        split = int(self.split_stage)
+        if name == "beta_band" and self.onset == "jump" and split < knots.size:
+            # the band carried the whole localisation increment at that increment's β: past
+            # the increment's start the curve runs from that value, held to the increment's end
+            start = knots[split - 1]
+            x = np.concatenate([[start], knots[split:]])
+            y = np.concatenate([[values[split]], values[split:]])
+            rising = np.concatenate([[True], np.diff(x) > 0])
+            formed = gamma > start if localised is None else np.asarray(localised, bool)
+            out = np.where(formed, np.interp(np.maximum(gamma, start), x[rising], y[rising]), out)
+        return out
 
     def stage_of(self, gamma: np.ndarray) -> np.ndarray:
         """DIC stage whose increment (γ_{k−1}, γ_k] holds ``gamma`` (clipped to 1..N)."""
@@ -207,9 +247,23 @@ class DicField:
         return np.clip(np.searchsorted(self.gamma[1:], np.asarray(gamma, float), side="left") + 1, 1, n)
 
     def band_of(self, points: np.ndarray) -> np.ndarray:
-        """``(n,)`` true where the nearest DIC element centre is a band element."""
-        _, idx = self._tree.query(np.asarray(points, float))
-        return self.in_band[idx]
+        """``(n,)`` true for points of the band.
+
+        Within the measured region (a DIC element centre within half an element diagonal):
+        where the nearest element is a band element. Beyond it (the DIC crops the specimen
+        away from the membrane and the platens), with ``extend="plane"``: within the band's
+        fitted mid-plane and thickness (:func:`granular_ms.dic.band.fit_plane`), since the
+        nearest cropped element would bend a dipping band into a vertical one there;
+        ``extend="nearest"``: the nearest element everywhere.
+        """
+        points = np.asarray(points, float)
+        d, idx = self._tree.query(points)
+        band = self.in_band[idx]
+        if self._plane is not None:
+            point, normal, half = self._plane
+            beyond = d > self._reach
+            band = np.where(beyond, np.abs((points - point) @ normal) <= half, band)
+        return band
 
     def _predicted(self, query: PointQuery) -> float:
         """End-of-step γ from this step's start and the previous step's (see ``predict``)."""
@@ -219,12 +273,18 @@ class DicField:
         return g if previous is None else g + max(g - previous, 0.0)
 
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
+        localised = None
         if self.predict:
-            g = np.full(len(query.gamma), self._predicted(query))
+            end = self._predicted(query)
+            g = np.full(len(query.gamma), end)
+            # a step belongs to the localisation stage when most of it lies past the stage's
+            # start: its predicted midpoint, not its predicted end, which may overshoot the
+            # peak stage's end on coarse steps
+            localised = 0.5 * (float(query.global_gamma) + end) > self._knots[int(self.split_stage) - 1]
         else:
             g = driving_gamma(self, query)
         band = self.band_of(query.points)
-        beta = np.where(band, self.curve("beta_band", g), self.curve("beta_outside", g))
+        beta = np.where(band, self.curve("beta_band", g, localised), self.curve("beta_outside", g))
         return beta + self.mu_cv, beta
 
 
