@@ -7,6 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
+from granular_ms.commands.options import Option
 from granular_ms.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -16,20 +17,36 @@ SUMMARY_KEYS = ("n_particles", "steps", "dt", "wall_time_s", "particle_steps_per
                 "peak_mu", "max_inertial_number", "final_unbalanced_force", "quasi_static")
 
 
+#: The ``dem triaxial`` options: fields of :class:`~granular_ms.dem.triaxial.TriaxialConfig`,
+#: checked as the keys of ``[provider.triaxial]`` and with their defaults.
+TRIAXIAL_OPTIONS = (
+    Option("n_particles", flag="--particles"),
+    Option("confining", metavar="PA"),
+    Option("axial_strain", metavar="E"),
+    Option("seed", help="random seed of the packing"),
+    Option("snapshot_spacing", metavar="DE"),
+    Option("inertial_number", metavar="I"),
+    Option("d50"),
+    Option("distribution"),
+    Option("spread"),
+    Option("aspect"),
+    Option("kappa"),
+    Option("consolidation_friction"),
+    Option("local_damping_shear", flag="--local-damping"),
+    Option("dt_factor"),
+    Option("probe_strain", metavar="A", help="amplitude of the elastic probes of the consolidated "
+           "packing (K, G, E, nu in run.json; half of it checks linearity; 0: none)"),
+    Option("block_steps", help="steps per compiled block between Python checks"),
+)
+
+
 def _config(args):
     """The run's settings from the options; every option is checked before any file is touched."""
+    from granular_ms.commands.options import from_args
     from granular_ms.dem.triaxial import TriaxialConfig
 
     try:
-        cfg = TriaxialConfig(
-            n_particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
-            seed=args.seed, distribution=args.distribution, d50=args.d50, spread=args.spread,
-            aspect=args.aspect, kappa=args.kappa, inertial_number=args.inertial_number,
-            consolidation_friction=args.consolidation_friction,
-            local_damping_shear=args.local_damping, snapshot_spacing=args.snapshot_spacing,
-            block_steps=args.block_steps, dt_factor=args.dt_factor,
-            probe_strain=args.probe_strain,
-        )
+        cfg = from_args(TriaxialConfig, args)
         # the contact law and the size distribution check the values they are made from
         cfg.contact()
         cfg.radius_distribution()
@@ -63,8 +80,10 @@ def run_triaxial(args) -> int:
 
 
 def register(sub) -> None:
-    from granular_ms.commands.types import of, positive_float, positive_int
+    from granular_ms.commands.options import add_options
+    from granular_ms.commands.types import positive_float, positive_int
     from granular_ms.config_keys import DEM_TRIAXIAL as DEM
+    from granular_ms.dem.triaxial import TriaxialConfig
 
     p = sub.add_parser("dem", help="built-in DEM engine (numba)")
     dsub = p.add_subparsers(dest="dem_command", metavar="DEM_COMMAND")
@@ -78,36 +97,8 @@ def register(sub) -> None:
         "failed or interrupted run is kept next to --out (.NAME.partial) and the same command "
         "continues it.",
     )
-    t.add_argument("--particles", type=of(DEM, "n_particles"), default=1800, help="number of spheres (default 1800)")
-    t.add_argument("--confining", type=of(DEM, "confining"), default=170e3, metavar="PA",
-                   help="confining stress magnitude, Pa (default 170e3)")
-    t.add_argument("--axial-strain", type=of(DEM, "axial_strain"), default=0.2, metavar="E",
-                   help="target axial strain (compression, default 0.2)")
-    t.add_argument("--seed", type=of(DEM, "seed"), default=0, help="random seed of the packing (default 0)")
+    add_options(t, TriaxialConfig, DEM, TRIAXIAL_OPTIONS)
     t.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    t.add_argument("--snapshot-spacing", type=of(DEM, "snapshot_spacing"), default=0.01, metavar="DE",
-                   help="axial strain between snapshots (default 0.01)")
-    t.add_argument("--inertial-number", type=of(DEM, "inertial_number"), default=1e-3, metavar="I",
-                   help="inertial number that sets the shearing strain rate (default 1e-3)")
-    t.add_argument("--d50", type=of(DEM, "d50"), default=1e-3, help="median diameter, m (default 1e-3)")
-    t.add_argument("--distribution", default="uniform", choices=("uniform", "lognormal", "mono"),
-                   help="diameter distribution (default uniform)")
-    t.add_argument("--spread", type=of(DEM, "spread"), default=1.0 / 3.0,
-                   help="uniform: half-width / d50; lognormal: sigma of ln d (default 1/3)")
-    t.add_argument("--aspect", type=of(DEM, "aspect"), default=1.0, help="initial height / width (default 1)")
-    t.add_argument("--kappa", type=of(DEM, "kappa"), default=1000.0,
-                   help="stiffness scaling k = k_hat kappa sigma_c d50 (default 1000)")
-    t.add_argument("--consolidation-friction", type=of(DEM, "consolidation_friction"), default=0.0,
-                   help="particle friction during consolidation (default 0: dense packing)")
-    t.add_argument("--local-damping", type=of(DEM, "local_damping_shear"), default=0.1,
-                   help="local (Cundall) damping while shearing (default 0.1)")
-    t.add_argument("--dt-factor", type=of(DEM, "dt_factor"), default=0.1,
-                   help="time step as a fraction of sqrt(m_min / k_n) (default 0.1)")
-    t.add_argument("--probe-strain", type=of(DEM, "probe_strain"), default=1e-4, metavar="A",
-                   help="amplitude of the elastic probes of the consolidated packing (K, G, E, nu "
-                   "in run.json; half of it checks linearity; 0: none) (default 1e-4)")
-    t.add_argument("--block-steps", type=of(DEM, "block_steps"), default=1000,
-                   help="steps per compiled block between Python checks (default 1000)")
     t.add_argument("--stop-after-steps", type=positive_int, default=None, metavar="N",
                    help="stop (with a checkpoint) at the first block end after step N; "
                    "continue later with --restart")
