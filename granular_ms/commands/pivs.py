@@ -30,10 +30,11 @@ import numpy as np
 
 from granular_ms.atomic import atomic_write
 from granular_ms.commands import types as T
+from granular_ms.commands.options import Deprecated, Option, add_options, from_args
 from granular_ms.config_keys import UPSCALE
-from granular_ms.micro.history import GLOBAL, INCREMENTS
+from granular_ms.micro.history import GLOBAL
 from granular_ms.micro.snapshot import Snapshot, SnapshotError, load_snapshots
-from granular_ms.micro.upscale import ELASTIC_RANGES, UpscaleOptions, cell_histories
+from granular_ms.micro.upscale import UpscaleOptions, cell_histories
 from granular_ms.pivs import PivError, elastic_constants, save_histories, write_csv
 
 log = logging.getLogger(__name__)
@@ -66,7 +67,7 @@ def _from_liggghts(args: argparse.Namespace) -> list[Snapshot]:
         raise SnapshotError("--from liggghts needs --atoms GLOB and --contacts GLOB")
     return read_snapshots(args.atoms, args.contacts, args.columns, walls=args.wall_contacts,
                           wall_columns=args.wall_columns, wall_map=args.wall_map,
-                          units=args.dump_units, timestep_size=args.timestep_size)
+                          units=args.units, timestep_size=args.timestep_size)
 
 
 def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
@@ -90,8 +91,10 @@ def _liggghts_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--wall-map", metavar="MAP",
                    help="mesh id -> wall, e.g. '0=z-,1=z+' (walls x- x+ y- y+ z- z+); default: "
                    "from the contact normals, one box face per mesh")
-    g.add_argument("--dump-units", choices=("si", "cgs"), default="si",
+    g.add_argument("--units", choices=("si", "cgs"), default="si",
                    help="LIGGGHTS unit style of the run (default si)")
+    g.add_argument("--dump-units", dest="units", choices=("si", "cgs"), default=argparse.SUPPRESS,
+                   action=Deprecated, replacement="--units", help=argparse.SUPPRESS)
     g.add_argument("--timestep-size", type=T.positive_float, metavar="DT",
                    help="LIGGGHTS time step, s (fills the snapshot times)")
 
@@ -104,6 +107,27 @@ SOURCES: dict[str, Source] = {
                        "wall/gran/local dumps (--wall-contacts); "
                        "one stage per dumped timestep", timestep_column=True),
 }
+
+
+#: The options of the upscaling (:class:`~granular_ms.micro.upscale.UpscaleOptions`), checked
+#: as its ``[provider]`` keys and with its defaults.
+UPSCALE_OPTIONS = (
+    Option("cells", metavar="SPEC", help="unit cells: octants, grid:NX,NY,NZ or labels:FILE "
+           "(lines 'id label')"),
+    Option("reference_stage", flag="--reference", metavar="STAGE",
+           help="reference stage (cell membership, hull geometry, zero strain); "
+           "default: the first stage"),
+    Option("increments", help="hull configuration for strain increments (reference: small strain)"),
+    Option("mu_cv", metavar="MU",
+           help="use the stress-dilatancy relation μ = β + MU (2.16) instead of -q/p"),
+    Option("smooth", type=T.odd_positive_int, metavar="W",
+           help="smooth β over W increments (odd; 1 = none), see PivHistory.smoothed"),
+    Option("smooth_mu", help="also smooth μ from stress (moving average over W stages)"),
+    Option("elastic_range", help="μ over the linear part: as measured (raw), or held at its "
+           "value where the sample leaves the linear part (hold)"),
+    Option("elastic_fraction", metavar="F", help="the linear part (--elastic-range hold): the "
+           "stages before the sample's q first exceeds F times its peak, at least 0 and 1"),
+)
 
 
 def register(sub) -> None:
@@ -121,29 +145,8 @@ def register(sub) -> None:
     for source in SOURCES.values():
         if source.add_arguments is not None:
             source.add_arguments(p)
-    p.add_argument("--cells", default="octants", metavar="SPEC",
-                   help="unit cells: octants (default), grid:NX,NY,NZ or labels:FILE "
-                   "(lines 'id label')")
+    add_options(p, UpscaleOptions, UPSCALE, UPSCALE_OPTIONS)
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output directory")
-    p.add_argument("--reference", type=T.non_negative_int, metavar="STAGE",
-                   help="reference stage (cell membership, hull geometry, zero strain); "
-                   "default: the first stage")
-    p.add_argument("--increments", choices=INCREMENTS, default="reference",
-                   help="hull configuration for strain increments (default: reference, small "
-                   "strain)")
-    p.add_argument("--mu-cv", type=T.friction, metavar="MU",
-                   help="use the stress-dilatancy relation μ = β + MU (2.16) instead of -q/p")
-    p.add_argument("--smooth", type=T.odd_positive_int, default=1, metavar="W",
-                   help="smooth β over W increments (odd; default 1 = none), see "
-                   "PivHistory.smoothed")
-    p.add_argument("--smooth-mu", action="store_true",
-                   help="also smooth μ from stress (moving average over W stages)")
-    p.add_argument("--elastic-range", choices=ELASTIC_RANGES, default="raw",
-                   help="μ over the linear part: as measured (raw, default), or held at its value "
-                   "where the sample leaves the linear part (hold)")
-    p.add_argument("--elastic-fraction", type=T.of(UPSCALE, "elastic_fraction"), default=0.6,
-                   metavar="F", help="the linear part (--elastic-range hold): the stages before "
-                   "the sample's q first exceeds F times its peak, at least 0 and 1 (default 0.6)")
     p.add_argument("--elastic-below", type=T.stress, metavar="Q",
                    help="calibrate K and G on the stages with q <= Q Pa; writes elastic.json")
     p.add_argument("--no-plot", action="store_true", help="do not write pivs.png")
@@ -172,11 +175,7 @@ def _run(args: argparse.Namespace, out: Path) -> list[str]:
         where = ", ".join(str(s) for s in (args.snapshots or args.atoms or [])) or args.source
         raise SnapshotError(f"{where}: {len(snaps)} stage(s); PIVs need at least 2 (a reference "
                             "and one more), since beta is a ratio of strain increments")
-    options = UpscaleOptions(cells=args.cells, reference_stage=args.reference,
-                             increments=args.increments, mu_cv=args.mu_cv, smooth=args.smooth,
-                             smooth_mu=args.smooth_mu, elastic_range=args.elastic_range,
-                             elastic_fraction=args.elastic_fraction)
-    histories = cell_histories(snaps, options).histories
+    histories = cell_histories(snaps, from_args(UpscaleOptions, args)).histories
     if args.mu_cv is None and not histories[GLOBAL].has_stress:
         raise PivError("the snapshots hold no contact forces, so μ = -q/p is undefined; give "
                        "--mu-cv to use μ = β + μ_cv (Eq. 2.16)")
