@@ -19,7 +19,9 @@ import argparse
 import logging
 
 from granular_ms.commands import types as T
+from granular_ms.commands.options import Option, add_options, from_args
 from granular_ms.config_keys import DEM_TRIAXIAL as DEM
+from granular_ms.config_keys import CELL, OUTPUT, SOLVER, UPSCALE
 from granular_ms.errors import InputError
 from granular_ms.validation import Real
 
@@ -30,63 +32,54 @@ DEM_CACHE = "dem"
 DATA_CACHE = "data"
 
 
+#: The options of the DEM demo: fields of
+#: :class:`~granular_ms.workflows.dem_multiscale.DemMultiscaleConfig`, with their defaults, checked
+#: as the configuration keys they stand for (``[provider.triaxial]``, ``[provider]``, ``[solver]``).
+DEM_OPTIONS = (
+    Option("particles", key="n_particles"),
+    Option("confining", metavar="PA"),
+    Option("axial_strain", type=T.checked(Real(gt=0.0, le=0.5), "axial strain"), metavar="E",
+           help="final axial strain"),
+    Option("snapshot_spacing", metavar="DE", help="axial strain between recorded DEM stages"),
+    Option("seed", type=T.non_negative_int, help="packing seed"),
+    Option("inertial_number", metavar="I", help="DEM shearing rate as an inertial number"),
+    Option("block_steps", help="DEM steps per compiled block"),
+    Option("elastic", choices=("probe", "fit"),
+           help="K, G from the DEM's small-strain probes of the consolidated packing (probe) or "
+           "fitted to the linear part of the shearing (fit)"),
+    Option("probe_strain", metavar="A",
+           help="amplitude of the DEM's elastic probes (half of it checks linearity)"),
+    Option("elastic_fraction", metavar="F", help="linear part (mu held, and the fit): the stages "
+           "before q exceeds this fraction of the peak"),
+    Option("elastic_range", choices=("hold", "raw"),
+           help="mu over the linear part: held at its value where the DEM leaves it (hold) or "
+           "the DEM's from the first stage (raw)"),
+    Option("drive", choices=("local", "global"), help="PIV look-up by the point's or the sample's gamma"),
+    Option("smooth", type=T.odd_positive_int, help="beta smoothing window, odd number of stages (1: none)"),
+    Option("steps_per_stage", type=T.positive_int, help="continuum load steps per DEM stage"),
+    Option("linear_solver", key="linear"),
+    Option("write_xdmf", key="xdmf", flag="--xdmf", help="also write cells_C/fields.xdmf"),
+)
+
+
 def add_dem_arguments(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
     """Options of the DEM multiscale demo (shared with ``demos/dem_multiscale.py``)."""
     from granular_ms.workflows.dem_multiscale import DemMultiscaleConfig
 
-    d = DemMultiscaleConfig()
     p.add_argument("--out", required=out_default is None, default=out_default, metavar="DIR",
                    help="output directory (the DEM run is cached in DIR/dem)"
                    + (f" (default {out_default})" if out_default else ""))
     p.add_argument("--cells", type=int, choices=(8, 1), action="append",
                    help="unit cells: 8 octants or 1 (the whole sample); repeat for both "
                    "(default: both)")
-    p.add_argument("--particles", type=T.of(DEM, "n_particles"), default=d.particles, help=f"spheres (default {d.particles})")
-    p.add_argument("--confining", type=T.of(DEM, "confining"), default=d.confining, help=f"Pa (default {d.confining:g})")
-    p.add_argument("--axial-strain", type=T.checked(Real(gt=0.0, le=0.5), "axial strain"), default=d.axial_strain,
-                   help=f"final axial strain (default {d.axial_strain})")
-    p.add_argument("--snapshot-spacing", type=T.of(DEM, "snapshot_spacing"), default=d.snapshot_spacing,
-                   help=f"axial strain between recorded DEM stages (default {d.snapshot_spacing})")
-    p.add_argument("--seed", type=T.non_negative_int, default=d.seed, help=f"packing seed (default {d.seed})")
-    p.add_argument("--inertial-number", type=T.of(DEM, "inertial_number"), default=d.inertial_number,
-                   help=f"DEM shearing rate as an inertial number (default {d.inertial_number:g})")
-    p.add_argument("--block-steps", type=T.of(DEM, "block_steps"), default=d.block_steps,
-                   help=f"DEM steps per compiled block (default {d.block_steps})")
-    p.add_argument("--elastic", choices=("probe", "fit"), default=d.elastic,
-                   help="K, G from the DEM's small-strain probes of the consolidated packing "
-                   f"(probe) or fitted to the linear part of the shearing (fit) (default {d.elastic})")
-    p.add_argument("--probe-strain", type=T.of(DEM, "probe_strain"), default=d.probe_strain,
-                   help=f"amplitude of the DEM's elastic probes (default {d.probe_strain:g}; half "
-                   "of it checks linearity)")
-    p.add_argument("--elastic-fraction", type=T.checked(Real(gt=0.0, lt=1.0), key="elastic_fraction"),
-                   default=d.elastic_fraction,
-                   help="linear part (mu held, and the fit): the stages before q exceeds this "
-                   f"fraction of the peak (default {d.elastic_fraction})")
-    p.add_argument("--elastic-range", choices=("hold", "raw"), default=d.elastic_range,
-                   help="mu over the linear part: held at its value where the DEM leaves it "
-                   f"(hold) or the DEM's from the first stage (raw) (default {d.elastic_range})")
-    p.add_argument("--drive", choices=("local", "global"), default=d.drive,
-                   help=f"PIV look-up by the point's or the sample's gamma (default {d.drive})")
-    p.add_argument("--smooth", type=T.odd_positive_int, default=d.smooth,
-                   help=f"beta smoothing window, odd number of stages (default {d.smooth}: none)")
-    p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
-                   help=f"continuum load steps per DEM stage (default {d.steps_per_stage})")
-    p.add_argument("--linear-solver", default=d.linear_solver, choices=("mumps", "gamg", "hypre", "auto"), help=f"(default {d.linear_solver})")
-    p.add_argument("--xdmf", action="store_true", help="also write cells_C/fields.xdmf")
+    add_options(p, DemMultiscaleConfig, DEM + UPSCALE + SOLVER + OUTPUT, DEM_OPTIONS)
 
 
 def dem_config(args):
     from granular_ms.workflows.dem_multiscale import CELLS, DemMultiscaleConfig
 
-    return DemMultiscaleConfig(
-        particles=args.particles, confining=args.confining, axial_strain=args.axial_strain,
-        snapshot_spacing=args.snapshot_spacing, seed=args.seed,
-        inertial_number=args.inertial_number, block_steps=args.block_steps,
-        cells=tuple(dict.fromkeys(args.cells)) if args.cells else CELLS,
-        elastic=args.elastic, probe_strain=args.probe_strain,
-        elastic_fraction=args.elastic_fraction, elastic_range=args.elastic_range,
-        smooth=args.smooth, drive=args.drive, steps_per_stage=args.steps_per_stage,
-        linear_solver=args.linear_solver, write_xdmf=args.xdmf)
+    return from_args(DemMultiscaleConfig, args,
+                     cells=tuple(dict.fromkeys(args.cells)) if args.cells else CELLS)
 
 
 def report_dem(summary: dict, out) -> None:
@@ -139,75 +132,62 @@ def run_dem(args) -> int:
     return 0
 
 
+#: The options of the experiment demo: fields of
+#: :class:`~granular_ms.workflows.experiment_multiscale.ExperimentConfig`, with their defaults.
+EXPERIMENT_OPTIONS = (
+    Option("mesh", choices=("cylinder", "dic-bricks"),
+           help="FE mesh: the gmsh cylinder, or trilinear bricks whose nodes are the DIC element "
+           "centroids (the paper's Fig. 9)"),
+    Option("mesh_size", type=T.length, help="element size of the gmsh cylinder",
+           unset="the specimen's diameter / --mesh-divisions"),
+    Option("mesh_divisions", type=T.checked(Real(ge=1.0, le=1000.0), key="mesh_divisions"),
+           help="element size = diameter / this when --mesh-size is not given"),
+    Option("cell", help="cylinder elements"),
+    Option("steps_per_stage", type=T.positive_int, help="continuum load steps per DIC stage"),
+    Option("threshold", type=T.positive_float, help="band: accumulated eps_s above this"),
+    Option("poisson", type=T.poisson, help="assume this Poisson's ratio",
+           unset="G and K measured on the elastic stages with the DIC"),
+    Option("central", type=T.unit_fraction, metavar="F",
+           help="band beta: average over the band elements in the central region (fraction F of "
+           "radius and height); the band itself spans the specimen"),
+    Option("elastic_stages", type=T.non_negative_int, help="impose the elastic stages 1..N",
+           unset="those whose global DIC dilatancy stays at stage 1's"),
+    Option("drive", choices=("sample", "measured-region"),
+           help="PIV look-up by the accumulated gamma of the whole model or of the region the "
+           "DIC measures"),
+    Option("mu_cv", type=T.friction, help="impose mu_cv", unset="found by --mu-cv-rule"),
+    Option("mu_cv_rule", choices=("stress-dilatancy", "elastic-end"),
+           help="mu_cv from -q/p - beta of the homogeneous plastic stages, or -q/p at the end of "
+           "the elastic stages (the paper's)"),
+    Option("voxel_size", type=T.length, help="length per voxel of spam / TomoWarp2 fields",
+           unset="dic.json"),
+    Option("displacements", choices=("incremental", "total"),
+           help="fields are increments K-1 -> K or totals 0 -> K", unset="dic.json"),
+    Option("confining", type=T.stress, help="confining pressure", unset="dic.json"),
+    Option("spacing", type=T.positive_int, help="manufactured data: DIC node spacing, voxels"),
+    Option("seed", type=T.non_negative_int, help="manufactured data: seed"),
+    Option("linear_solver", key="linear"),
+)
+
+
 def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
     """Options of the experiment multiscale demo (shared with ``demos/experiment_multiscale.py``)."""
     from granular_ms.workflows.experiment_multiscale import ExperimentConfig
 
-    d = ExperimentConfig()
     p.add_argument("--out", required=out_default is None, default=out_default, metavar="DIR",
                    help="output directory" + (f" (default {out_default})" if out_default else ""))
     p.add_argument("--data", default=None, metavar="DIR",
                    help="DIC data set (stage_K.tsv|csv, load_curve.csv, dic.json); default: a "
                    "manufactured Hostun-like one written into OUT/data")
-    p.add_argument("--mesh", choices=("cylinder", "dic-bricks"), default=d.mesh,
-                   help="FE mesh: the gmsh cylinder, or trilinear bricks whose nodes are the DIC "
-                   f"element centroids (the paper's Fig. 9) (default {d.mesh})")
-    p.add_argument("--mesh-size", type=T.length, default=d.mesh_size,
-                   help="element size of the gmsh cylinder, m (default: the specimen's diameter "
-                   f"/ {d.mesh_divisions:g})")
-    p.add_argument("--mesh-divisions", type=T.checked(Real(ge=1.0, le=1000.0), key="mesh_divisions"),
-                   default=d.mesh_divisions,
-                   help=f"element size = diameter / this when --mesh-size is not given (default {d.mesh_divisions:g})")
+    add_options(p, ExperimentConfig, SOLVER + [CELL], EXPERIMENT_OPTIONS)
     p.add_argument("--no-size-check", action="store_true",
                    help="run even when the estimated memory or time of the cylinder is beyond the machine")
-    p.add_argument("--cell", choices=("hexahedron", "tetrahedron"), default=d.cell,
-                   help=f"cylinder elements (default {d.cell})")
-    p.add_argument("--steps-per-stage", type=T.positive_int, default=d.steps_per_stage,
-                   help=f"continuum load steps per DIC stage (default {d.steps_per_stage})")
-    p.add_argument("--threshold", type=T.positive_float, default=d.threshold,
-                   help=f"band: accumulated eps_s above this (default {d.threshold})")
-    p.add_argument("--poisson", type=T.poisson, default=d.poisson,
-                   help="assume this Poisson's ratio (default: G and K measured on the elastic "
-                   "stages with the DIC)")
-    p.add_argument("--central", type=T.unit_fraction, metavar="F", default=d.central,
-                   help="band beta: average over the band elements in the central region "
-                   "(fraction F of radius and height); the band itself spans the specimen")
-    p.add_argument("--elastic-stages", type=T.non_negative_int, default=d.elastic_stages,
-                   help="impose the elastic stages 1..N (default: those whose global DIC "
-                   "dilatancy stays at stage 1's)")
-    p.add_argument("--drive", choices=("sample", "measured-region"), default=d.drive,
-                   help="PIV look-up by the accumulated gamma of the whole model or of the region "
-                   f"the DIC measures (default {d.drive})")
-    p.add_argument("--mu-cv", type=T.friction, default=d.mu_cv,
-                   help="impose mu_cv (default: found by --mu-cv-rule)")
-    p.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"), default=d.mu_cv_rule,
-                   help="mu_cv from -q/p - beta of the homogeneous plastic stages, or -q/p at the "
-                   f"end of the elastic stages (the paper's) (default {d.mu_cv_rule})")
-    p.add_argument("--voxel-size", type=T.length, default=d.voxel_size,
-                   help="m per voxel of spam / TomoWarp2 fields (default: dic.json)")
-    p.add_argument("--displacements", choices=("incremental", "total"), default=d.displacements,
-                   help="fields are increments K-1 -> K or totals 0 -> K (default: dic.json)")
-    p.add_argument("--confining", type=T.stress, default=d.confining,
-                   help="confining pressure, Pa (default: dic.json)")
-    p.add_argument("--spacing", type=T.positive_int, default=d.spacing,
-                   help=f"manufactured data: DIC node spacing, voxels (default {d.spacing})")
-    p.add_argument("--seed", type=T.non_negative_int, default=d.seed, help=f"manufactured data: seed (default {d.seed})")
-    p.add_argument("--linear-solver", default=d.linear_solver, choices=("mumps", "gamg", "hypre", "auto"), help=f"(default {d.linear_solver})")
 
 
 def experiment_config(args):
     from granular_ms.workflows.experiment_multiscale import ExperimentConfig
 
-    return ExperimentConfig(data=args.data, mesh=args.mesh, mesh_size=args.mesh_size,
-                            mesh_divisions=args.mesh_divisions,
-                            cell=args.cell, steps_per_stage=args.steps_per_stage,
-                            threshold=args.threshold, poisson=args.poisson, central=args.central,
-                            elastic_stages=args.elastic_stages, mu_cv=args.mu_cv,
-                            mu_cv_rule=args.mu_cv_rule, drive=args.drive,
-                            voxel_size=args.voxel_size, displacements=args.displacements,
-                            confining=args.confining, spacing=args.spacing, seed=args.seed,
-                            linear_solver=args.linear_solver,
-                            size_check=not args.no_size_check)
+    return from_args(ExperimentConfig, args, size_check=not args.no_size_check)
 
 
 def report_experiment(summary: dict, out) -> None:

@@ -36,17 +36,21 @@ log = logging.getLogger(__name__)
 class Option:
     """An option setting the dataclass field ``field``; everything else is optional.
 
-    ``key``: the configuration key it is checked as (default: ``field``); ``type``, ``help``,
-    ``metavar``: override what the key gives; ``flag``: the option string (default
-    ``--field-name``); ``deprecated``: old spellings that still work and warn once.
+    ``key``: the configuration key it is checked as (default: ``field``); ``type``,
+    ``choices``, ``help``, ``metavar``: override what the key gives (a field without a key
+    needs ``type`` or ``choices``, and ``help``); ``flag``: the option string (default
+    ``--field-name``); ``unset``: what a default of None means (``--help`` shows
+    ``(default: unset)``); ``deprecated``: old spellings that still work and warn once.
     """
 
     field: str
     key: str | None = None
     type: Callable[[str], Any] | None = None
+    choices: tuple | None = None
     help: str | None = None
     metavar: str | None = None
     flag: str | None = None
+    unset: str | None = None
     deprecated: tuple[str, ...] = ()
 
     @property
@@ -91,10 +95,13 @@ def _shown(value: Any) -> str:
     return str(value)
 
 
-def help_text(text: str, unit: str = "", default: Any = None) -> str:
-    """``text`` with its unit and default, as ``--help`` shows them (``%`` escaped)."""
+def help_text(text: str, unit: str = "", default: Any = None, unset: str | None = None) -> str:
+    """``text`` with its unit and default, as ``--help`` shows them (``%`` escaped);
+    ``unset`` says what a default of None means."""
     out = text + (f", {unit}" if unit else "")
-    if default is not None and default is not False:
+    if default is None and unset:
+        out += f" (default: {unset})"
+    elif default is not None and default is not False:
         out += f" (default {_shown(default)})"
     return out.replace("%", "%%")
 
@@ -110,10 +117,11 @@ def add_options(parser, cls, keys: Sequence[Key], options: Sequence[Option]) -> 
         kind = key.kind if key is not None else None
         default = _default(cls, opt.field)
         kwargs: dict[str, Any] = {"dest": opt.field, "default": default}
-        if isinstance(kind, Flag) and default is False and opt.type is None:
+        flag = isinstance(kind, Flag) or (kind is None and isinstance(default, bool))
+        if flag and default is False and opt.type is None:
             kwargs["action"] = "store_true"
-        elif isinstance(kind, Choice) and opt.type is None:
-            kwargs["choices"] = kind.values
+        elif opt.choices is not None or (isinstance(kind, Choice) and opt.type is None):
+            kwargs["choices"] = opt.choices if opt.choices is not None else kind.values
         else:
             if opt.type is not None:
                 kwargs["type"] = opt.type
@@ -123,9 +131,9 @@ def add_options(parser, cls, keys: Sequence[Key], options: Sequence[Option]) -> 
             kwargs["metavar"] = opt.metavar
         elif "choices" not in kwargs and "action" not in kwargs:
             kwargs["metavar"] = opt.option.lstrip("-").upper().replace("-", "_")
-        unit = getattr(kind, "unit", "")
+        unit = getattr(getattr(opt.type, "kind", kind), "unit", "")
         text = opt.help if opt.help is not None else (key.doc if key is not None else "")
-        kwargs["help"] = help_text(text, unit, default)
+        kwargs["help"] = help_text(text, unit, default, opt.unset)
         parser.add_argument(opt.option, **kwargs)
         for old in opt.deprecated:
             alias = dict(kwargs, help=argparse.SUPPRESS, default=argparse.SUPPRESS)

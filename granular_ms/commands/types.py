@@ -45,6 +45,7 @@ def checked(kind, name: str | None = None, key: str | None = None):
             raise argparse.ArgumentTypeError(f"{shown(text)}: {exc}") from None
 
     convert.__name__ = name or ("integer" if isinstance(kind, Integer) else "number")
+    convert.kind = kind  # its unit shows in --help (granular_ms.commands.options)
     return convert
 
 
