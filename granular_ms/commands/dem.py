@@ -18,7 +18,7 @@ SUMMARY_KEYS = ("n_particles", "steps", "dt", "wall_time_s", "particle_steps_per
 
 
 #: The ``dem triaxial`` options: fields of :class:`~granular_ms.dem.triaxial.TriaxialConfig`,
-#: checked as the keys of ``[provider.triaxial]`` and with their defaults.
+#: checked as the keys of ``[provider.triaxial]``, with their defaults.
 TRIAXIAL_OPTIONS = (
     Option("n_particles", flag="--particles"),
     Option("confining", metavar="PA"),
@@ -83,7 +83,6 @@ def register(sub) -> None:
     from granular_ms.commands.options import add_options
     from granular_ms.commands.types import positive_float, positive_int
     from granular_ms.config_keys import DEM_TRIAXIAL as DEM
-    from granular_ms.dem.triaxial import TriaxialConfig
 
     p = sub.add_parser("dem", help="built-in DEM engine (numba)")
     dsub = p.add_subparsers(dest="dem_command", metavar="DEM_COMMAND")
@@ -97,7 +96,9 @@ def register(sub) -> None:
         "failed or interrupted run is kept next to --out (.NAME.partial) and the same command "
         "continues it.",
     )
-    add_options(t, TriaxialConfig, DEM, TRIAXIAL_OPTIONS)
+    # the defaults of [provider.triaxial], which are TriaxialConfig's (tests/test_cli_options.py),
+    # so that building the parser does not import the engine (numba)
+    add_options(t, None, DEM, TRIAXIAL_OPTIONS)
     t.add_argument("--out", required=True, metavar="DIR", help="output directory")
     t.add_argument("--stop-after-steps", type=positive_int, default=None, metavar="N",
                    help="stop (with a checkpoint) at the first block end after step N; "

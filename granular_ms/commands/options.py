@@ -27,7 +27,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from granular_ms.validation import Choice, Flag, Integer, Key, Real
+from granular_ms.validation import REQUIRED, Choice, Flag, Integer, Key, Real
 
 log = logging.getLogger(__name__)
 
@@ -107,15 +107,20 @@ def help_text(text: str, unit: str = "", default: Any = None, unset: str | None 
 
 
 def add_options(parser, cls, keys: Sequence[Key], options: Sequence[Option]) -> None:
-    """Add an option per :class:`Option` to ``parser`` (a parser or a group), the field's
-    default and the key's type, range, unit and meaning."""
+    """Add an option per :class:`Option` to ``parser`` (a parser or a group), with the default
+    of the field of ``cls`` and the key's type, range, unit and meaning. ``cls`` None: the
+    keys' defaults (for a dataclass whose module is slow to import, when the fields' defaults
+    are the keys' defaults)."""
     from granular_ms.commands.types import checked
 
     by_name = {k.name: k for k in keys}
     for opt in options:
         key = by_name.get(opt.key or opt.field)
         kind = key.kind if key is not None else None
-        default = _default(cls, opt.field)
+        if cls is not None:
+            default = _default(cls, opt.field)
+        else:
+            default = None if key.default is REQUIRED else key.default
         kwargs: dict[str, Any] = {"dest": opt.field, "default": default}
         flag = isinstance(kind, Flag) or (kind is None and isinstance(default, bool))
         if flag and default is False and opt.type is None:
@@ -142,13 +147,18 @@ def add_options(parser, cls, keys: Sequence[Key], options: Sequence[Option]) -> 
             parser.add_argument(old, action=Deprecated, replacement=opt.option, **alias)
 
 
-def from_args(cls, args: argparse.Namespace, **values):
-    """The dataclass ``cls`` from the parsed options that have the names of its fields, with
-    ``values`` (fields computed from other options) on top."""
+def fields_from_args(cls, args: argparse.Namespace, **values) -> dict[str, Any]:
+    """The parsed options that have the names of fields of ``cls``, with ``values`` (fields
+    computed from other options) on top, as keyword arguments."""
     given = vars(args)
     kwargs = {f.name: given[f.name] for f in dataclasses.fields(cls) if f.name in given}
     kwargs.update(values)
-    return cls(**kwargs)
+    return kwargs
 
 
-__all__ = ["Deprecated", "Option", "add_options", "from_args", "help_text"]
+def from_args(cls, args: argparse.Namespace, **values):
+    """The dataclass ``cls`` from the parsed options (:func:`fields_from_args`)."""
+    return cls(**fields_from_args(cls, args, **values))
+
+
+__all__ = ["Deprecated", "Option", "add_options", "fields_from_args", "from_args", "help_text"]
