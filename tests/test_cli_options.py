@@ -92,3 +92,39 @@ def test_dem_triaxial_defaults_are_the_dataclass_and_key_defaults():
     assert O.from_args(TriaxialConfig, args) == TriaxialConfig()
     defaults = {k.name: k.default for k in DEM_TRIAXIAL}
     assert all(defaults[f.name] == f.default for f in dataclasses.fields(TriaxialConfig))
+
+
+@pytest.mark.parametrize("argv, make", [
+    (["pivs", "--out", "x"], "granular_ms.micro.upscale:UpscaleOptions"),
+    (["demo", "dem-multiscale", "--out", "x"], "granular_ms.workflows.dem_multiscale:DemMultiscaleConfig"),
+    (["demo", "experiment-multiscale", "--out", "x"],
+     "granular_ms.workflows.experiment_multiscale:ExperimentConfig"),
+    (["dic", "synthesize", "x"], "granular_ms.dic.synthesize:Spec"),
+    (["dic", "analyse", "x", "--out", "y"], "granular_ms.dic.analysis:Options"),
+])
+def test_every_command_defaults_to_its_dataclass(argv, make):
+    import importlib
+
+    from granular_ms.cli import build_parser
+
+    module, name = make.split(":")
+    cls = getattr(importlib.import_module(module), name)
+    args = build_parser().parse_args(argv)
+    if name == "DemMultiscaleConfig":
+        from granular_ms.commands.demo import dem_config as build
+    elif name == "ExperimentConfig":
+        from granular_ms.commands.demo import experiment_config as build
+    else:
+        def build(args):
+            return O.from_args(cls, args)
+    assert build(args) == cls()
+
+
+def test_pivs_units_replaces_dump_units(capsys):
+    from granular_ms.cli import build_parser
+
+    O._warned.clear()
+    args = build_parser().parse_args(["pivs", "--from", "liggghts", "--dump-units", "cgs", "--out", "x"])
+    assert args.units == "cgs"
+    assert "--dump-units is deprecated, use --units" in capsys.readouterr().err
+    assert build_parser().parse_args(["pivs", "--units", "cgs", "--out", "x"]).units == "cgs"

@@ -28,6 +28,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from granular_ms.commands import types as T
+from granular_ms.commands.options import Option, add_options, fields_from_args, from_args
 from granular_ms.dic.errors import DicError
 
 log = logging.getLogger(__name__)
@@ -43,9 +45,63 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
     return values
 
 
-def register(sub) -> None:
-    from granular_ms.commands import types as T
+#: The ``dic synthesize`` options: fields of :class:`granular_ms.dic.synthesize.Spec`, with its
+#: defaults.
+SYNTHESIZE_OPTIONS = (
+    Option("diameter", type=T.length, help="specimen diameter"),
+    Option("height", type=T.length, help="specimen height"),
+    Option("voxel_size", type=T.length, help="length per voxel"),
+    Option("spacing", type=T.positive_int, help="node spacing, voxels"),
+    Option("confining", type=T.stress, help="confining pressure"),
+    Option("young", type=T.modulus, help="Young's modulus"),
+    Option("poisson", type=T.poisson, help="Poisson's ratio"),
+    Option("mu_cv", type=T.friction, help="critical-state friction"),
+    Option("elastic_stages", type=T.positive_int, help="elastic stages"),
+    Option("hardening_stages", type=T.non_negative_int, help="homogeneous plastic stages"),
+    Option("hardening_increment", type=T.negative_float,
+           help="axial strain per homogeneous plastic stage, < 0"),
+    Option("band_stages", type=T.positive_int, help="localised stages, the last at critical state"),
+    Option("band_increment", type=T.positive_float, help="band deviatoric strain per localised stage"),
+    Option("band_dip", type=T.degrees, help="band dip, from horizontal"),
+    Option("band_azimuth", type=T.degrees, help="band dip direction, from x"),
+    Option("band_thickness", type=T.length, help="band thickness"),
+    Option("noise", type=T.non_negative_float, help="noise, voxels"),
+    Option("bad_nodes", type=T.non_negative_int, help="bad nodes"),
+    Option("spurious", type=T.non_negative_float, help="boundary garbage amplitude, voxels"),
+    Option("seed", type=T.non_negative_int, help="seed"),
+)
 
+
+#: The ``dic analyse`` options that set fields of :class:`granular_ms.dic.analysis.Options`, with
+#: its defaults.
+ANALYSE_OPTIONS = (
+    Option("margin", type=T.non_negative_float, help="crop elements with a node within this "
+           "distance of the platens or membrane, m", unset="one node spacing"),
+    Option("threshold", type=T.positive_float,
+           help="band: accumulated eps_s above this (the paper's)"),
+    Option("central", type=T.unit_fraction, metavar="F",
+           help="band: look only in the central region (fraction F of radius and height)"),
+    Option("average", choices=("median", "volume"),
+           help="region beta from the element median or the volume-average increment"),
+    Option("poisson", type=T.poisson, help="assume this Poisson's ratio",
+           unset="G and K measured on the elastic stages with the DIC strain"),
+    Option("dilatancy_tolerance", type=T.positive_float, help="elastic stages: their global DIC "
+           "dilatancy stays within this of stage 1's"),
+    Option("mu_cv_rule", choices=("stress-dilatancy", "elastic-end"),
+           help="mu_cv from -q/p - beta of the homogeneous plastic stages or -q/p at the end of "
+           "the elastic stages (the paper's)"),
+    Option("plastic_fraction", type=T.open_fraction,
+           help="elastic stages without DIC strains: those whose axial strain increment the "
+           "elastic line explains but for less than this fraction"),
+    Option("mu_cv", type=T.friction,
+           help="impose mu_cv instead of -q/p at the end of the elastic stages"),
+    Option("elastic_stages", type=T.non_negative_int, help="impose the elastic stages 1..N"),
+    Option("critical_stage", type=T.non_negative_int, help="first critical-state stage (0: none)",
+           unset="the last"),
+)
+
+
+def register(sub) -> None:
     p = sub.add_parser("dic", help="3D-DIC experiments: manufactured data sets and their analysis",
                        description=__doc__.split("\n\n")[0])
     dsub = p.add_subparsers(dest="dic_command", metavar="ACTION")
@@ -59,34 +115,11 @@ def register(sub) -> None:
 
     d = Spec()
     s.add_argument("out", type=Path, metavar="OUT", help="output directory")
-    s.add_argument("--diameter", type=T.length, default=d.diameter, help=f"m (default {d.diameter})")
-    s.add_argument("--height", type=T.length, default=d.height, help=f"m (default {d.height})")
-    s.add_argument("--voxel-size", type=T.length, default=d.voxel_size, help=f"m (default {d.voxel_size})")
-    s.add_argument("--spacing", type=T.positive_int, default=d.spacing, help=f"node spacing, voxels (default {d.spacing})")
-    s.add_argument("--confining", type=T.stress, default=d.confining, help=f"Pa (default {d.confining:g})")
-    s.add_argument("--young", type=T.modulus, default=d.young, help=f"Pa (default {d.young:g})")
-    s.add_argument("--poisson", type=T.poisson, default=d.poisson, help=f"(default {d.poisson})")
-    s.add_argument("--mu-cv", type=T.friction, default=d.mu_cv, help=f"(default {d.mu_cv})")
-    s.add_argument("--elastic-stages", type=T.positive_int, default=d.elastic_stages)
-    s.add_argument("--hardening-stages", type=T.non_negative_int, default=d.hardening_stages)
-    s.add_argument("--hardening-increment", type=T.negative_float, default=d.hardening_increment,
-                   help=f"axial strain per homogeneous plastic stage, < 0 (default {d.hardening_increment})")
-    s.add_argument("--band-stages", type=T.positive_int, default=d.band_stages,
-                   help=f"localised stages, the last at critical state (default {d.band_stages})")
-    s.add_argument("--band-increment", type=T.positive_float, default=d.band_increment,
-                   help=f"band deviatoric strain per localised stage (default {d.band_increment})")
-    s.add_argument("--band-dip", type=T.degrees, default=d.band_dip, help=f"degrees (default {d.band_dip})")
-    s.add_argument("--band-azimuth", type=T.degrees, default=d.band_azimuth, help=f"degrees (default {d.band_azimuth})")
-    s.add_argument("--band-thickness", type=T.length, default=d.band_thickness, help=f"m (default {d.band_thickness})")
+    add_options(s, Spec, (), SYNTHESIZE_OPTIONS)
     s.add_argument("--beta-curve", type=str, default=None, metavar="G:B,G:B,...",
                    help="prescribed beta(gamma) table (default "
                    + ",".join(f"{g:g}:{b:g}" for g, b in zip(d.beta_gamma, d.beta_values)) + ")")
-    s.add_argument("--noise", type=T.non_negative_float, default=d.noise, help=f"voxels (default {d.noise})")
-    s.add_argument("--bad-nodes", type=T.non_negative_int, default=d.bad_nodes, help=f"(default {d.bad_nodes})")
-    s.add_argument("--spurious", type=T.non_negative_float, default=d.spurious,
-                   help=f"boundary garbage amplitude, voxels (default {d.spurious})")
     s.add_argument("--total", action="store_true", help="write total instead of incremental fields")
-    s.add_argument("--seed", type=T.non_negative_int, default=d.seed)
     s.add_argument("--force", action="store_true", help="replace the stage files of an existing data set in OUT")
     s.set_defaults(func=run_synthesize)
 
@@ -108,31 +141,9 @@ def register(sub) -> None:
     a.add_argument("--specimen", type=lambda t: _floats(t, 5, "--specimen"),
                    metavar="CX,CY,R,ZBOT,ZTOP", help="specimen geometry in the DIC frame, m "
                    "(default: estimated from the good nodes)")
-    a.add_argument("--margin", type=T.non_negative_float, help="crop elements with a node within this distance "
-                   "of the platens or membrane, m (default: one node spacing)")
-    a.add_argument("--threshold", type=T.positive_float, default=0.15,
-                   help="band: accumulated eps_s above this (default 0.15, the paper's)")
-    a.add_argument("--central", type=T.unit_fraction, metavar="F",
-                   help="band: look only in the central region (fraction F of radius and height)")
-    a.add_argument("--average", choices=("median", "volume"), default="median",
-                   help="region beta from the element median (default) or the volume-average increment")
-    a.add_argument("--poisson", type=T.poisson, default=None,
-                   help="assume this Poisson's ratio (default: G and K measured on the elastic "
-                   "stages with the DIC strain)")
-    a.add_argument("--dilatancy-tolerance", type=T.positive_float, default=0.05,
-                   help="elastic stages: their global DIC dilatancy stays within this of stage "
-                   "1's (default 0.05)")
-    a.add_argument("--mu-cv-rule", choices=("stress-dilatancy", "elastic-end"),
-                   default="stress-dilatancy",
-                   help="mu_cv from -q/p - beta of the homogeneous plastic stages (default) or "
-                   "-q/p at the end of the elastic stages (the paper's)")
-    a.add_argument("--plastic-fraction", type=T.open_fraction, default=0.5,
-                   help="elastic stages without DIC strains: those whose axial strain increment "
-                   "the elastic line explains but for less than this fraction (default 0.5)")
-    a.add_argument("--mu-cv", type=T.friction, help="impose mu_cv instead of -q/p at the end of the "
-                   "elastic stages")
-    a.add_argument("--elastic-stages", type=T.non_negative_int, help="impose the elastic stages 1..N")
-    a.add_argument("--critical-stage", type=T.non_negative_int, help="first critical-state stage (default: the last; 0: none)")
+    from granular_ms.dic.analysis import Options
+
+    add_options(a, Options, (), ANALYSE_OPTIONS)
     a.add_argument("--no-xdmf", action="store_true", help="do not write strain_fields.xdmf")
     a.add_argument("--no-plot", action="store_true", help="do not write dic.png")
     a.set_defaults(func=run_analyse)
@@ -157,15 +168,7 @@ def run_synthesize(args) -> int:
     extra = {}
     if args.beta_curve:
         extra["beta_gamma"], extra["beta_values"] = _beta_curve(args.beta_curve)
-    spec = Spec(diameter=args.diameter, height=args.height, voxel_size=args.voxel_size,
-                spacing=args.spacing, confining=args.confining, young=args.young,
-                poisson=args.poisson, mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
-                hardening_stages=args.hardening_stages,
-                hardening_increment=args.hardening_increment, band_stages=args.band_stages,
-                band_increment=args.band_increment, band_dip=args.band_dip,
-                band_azimuth=args.band_azimuth, band_thickness=args.band_thickness,
-                noise=args.noise, bad_nodes=args.bad_nodes, spurious=args.spurious,
-                displacements="total" if args.total else "incremental", seed=args.seed, **extra)
+    spec = from_args(Spec, args, displacements="total" if args.total else "incremental", **extra)
     out: Path = args.out
     old = sorted(out.glob(f"{STAGE_PREFIX}*")) if out.is_dir() else []
     if old and not args.force:
@@ -210,7 +213,7 @@ def run_analyse(args) -> int:
 
 
 def _analyse(args):
-    from granular_ms.dic.analysis import analyse_dataset
+    from granular_ms.dic.analysis import Options, analyse_dataset
     from granular_ms.dic.dataset import open_dataset
     from granular_ms.dic.grid import Specimen
 
@@ -221,12 +224,7 @@ def _analyse(args):
     if args.specimen is not None:
         cx, cy, r, zb, zt = args.specimen
         specimen = Specimen((cx, cy), r, zb, zt)
-    return analyse_dataset(dataset, margin=args.margin, specimen=specimen, threshold=args.threshold,
-                           central=args.central, confining=args.confining, poisson=args.poisson,
-                           plastic_fraction=args.plastic_fraction,
-                           dilatancy_tolerance=args.dilatancy_tolerance, mu_cv_rule=args.mu_cv_rule,
-                           mu_cv=args.mu_cv, elastic_stages=args.elastic_stages,
-                           critical_stage=args.critical_stage, average=args.average)
+    return analyse_dataset(dataset, **fields_from_args(Options, args, specimen=specimen))
 
 
 def _write(args, a, stage: Path, comm) -> list[str]:
