@@ -128,3 +128,23 @@ def test_pivs_units_replaces_dump_units(capsys):
     assert args.units == "cgs"
     assert "--dump-units is deprecated, use --units" in capsys.readouterr().err
     assert build_parser().parse_args(["pivs", "--units", "cgs", "--out", "x"]).units == "cgs"
+
+
+@pytest.mark.parametrize("argv, dest, value, old, new", [
+    (["pivs", "--reference", "2", "--out", "x"], "reference_stage", 2, "--reference", "--reference-stage"),
+    (["dem", "triaxial", "--local-damping", "0.2", "--out", "x"], "local_damping_shear", 0.2,
+     "--local-damping", "--local-damping-shear"),
+    (["demo", "dem-multiscale", "--linear-solver", "gamg", "--out", "x"], "linear_solver", "gamg",
+     "--linear-solver", "--linear"),
+    (["demo", "experiment-multiscale", "--linear-solver", "gamg", "--out", "x"], "linear_solver",
+     "gamg", "--linear-solver", "--linear"),
+])
+def test_renamed_options_keep_their_old_spelling(argv, dest, value, old, new, capsys):
+    from granular_ms.cli import build_parser
+
+    O._warned.clear()
+    assert getattr(build_parser().parse_args(argv), dest) == value
+    assert f"{old} is deprecated, use {new}" in capsys.readouterr().err
+    renamed = [new if a == old else a for a in argv]
+    assert getattr(build_parser().parse_args(renamed), dest) == value
+    assert "deprecated" not in capsys.readouterr().err

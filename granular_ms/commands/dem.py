@@ -32,7 +32,7 @@ TRIAXIAL_OPTIONS = (
     Option("aspect"),
     Option("kappa"),
     Option("consolidation_friction"),
-    Option("local_damping_shear", flag="--local-damping"),
+    Option("local_damping_shear", deprecated=("--local-damping",)),
     Option("dt_factor"),
     Option("probe_strain", metavar="A", help="amplitude of the elastic probes of the consolidated "
            "packing (K, G, E, nu in run.json; half of it checks linearity; 0: none)"),

@@ -57,7 +57,7 @@ DEM_OPTIONS = (
     Option("drive", choices=("local", "global"), help="PIV look-up by the point's or the sample's gamma"),
     Option("smooth", type=T.odd_positive_int, help="beta smoothing window, odd number of stages (1: none)"),
     Option("steps_per_stage", type=T.positive_int, help="continuum load steps per DEM stage"),
-    Option("linear_solver", key="linear"),
+    Option("linear_solver", key="linear", flag="--linear", deprecated=("--linear-solver",)),
     Option("write_xdmf", key="xdmf", flag="--xdmf", help="also write cells_C/fields.xdmf"),
 )
 
@@ -166,7 +166,7 @@ EXPERIMENT_OPTIONS = (
     Option("confining", type=T.stress, help="confining pressure", unset="dic.json"),
     Option("spacing", type=T.positive_int, help="manufactured data: DIC node spacing, voxels"),
     Option("seed", type=T.non_negative_int, help="manufactured data: seed"),
-    Option("linear_solver", key="linear"),
+    Option("linear_solver", key="linear", flag="--linear", deprecated=("--linear-solver",)),
 )
 
 

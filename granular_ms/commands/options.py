@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -62,6 +63,12 @@ class Option:
 _warned: set[str] = set()
 
 
+def _rank() -> str:
+    """The MPI rank from the launcher's environment (the options are parsed before MPI starts),
+    so that only rank 0 repeats a warning."""
+    return os.environ.get("OMPI_COMM_WORLD_RANK") or os.environ.get("PMI_RANK") or "0"
+
+
 class Deprecated(argparse.Action):
     """The action of a deprecated spelling (``replacement``: the option's name now): stores
     the value as the option does, and says once per process that the spelling is deprecated."""
@@ -71,7 +78,7 @@ class Deprecated(argparse.Action):
         super().__init__(option_strings, dest, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        if option_string not in _warned:
+        if option_string not in _warned and _rank() == "0":
             _warned.add(option_string)
             print(f"{parser.prog}: warning: {option_string} is deprecated, use {self.replacement}",
                   file=sys.stderr)

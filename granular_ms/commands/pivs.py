@@ -5,7 +5,7 @@ Writes into ``--out DIR``: ``pivs.npz`` (every region, :func:`granular_ms.pivs.s
 ``pivs.png`` (μ and β versus γ, :func:`granular_ms.plots.plot_pivs`); with ``--elastic-below``
 also ``elastic.json``. Everything is computed before the first file is written. The histories
 come from the upscaling pipeline of the ``dem`` and ``liggghts`` providers
-(:func:`granular_ms.micro.upscale.cell_histories`): ``--cells``, ``--reference``,
+(:func:`granular_ms.micro.upscale.cell_histories`): ``--cells``, ``--reference-stage``,
 ``--increments``, ``--mu-cv``, ``--smooth``, ``--smooth-mu``, ``--elastic-range`` and
 ``--elastic-fraction`` set its ``[provider]`` keys ``cells``, ``reference_stage``,
 ``increments``, ``mu_cv``, ``smooth``, ``smooth_mu``, ``elastic_range`` and
@@ -114,7 +114,7 @@ SOURCES: dict[str, Source] = {
 UPSCALE_OPTIONS = (
     Option("cells", metavar="SPEC", help="unit cells: octants, grid:NX,NY,NZ or labels:FILE "
            "(lines 'id label')"),
-    Option("reference_stage", flag="--reference", metavar="STAGE",
+    Option("reference_stage", metavar="STAGE", deprecated=("--reference",),
            help="reference stage (cell membership, hull geometry, zero strain); "
            "default: the first stage"),
     Option("increments", help="hull configuration for strain increments (reference: small strain)"),
