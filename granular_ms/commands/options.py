@@ -22,15 +22,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import logging
 import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from granular_ms.validation import REQUIRED, Choice, Flag, Integer, Key, Real
-
-log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
