@@ -7,6 +7,12 @@ at the next :func:`check` or when the block ends: an exception raised while a co
 holds the interpreter comes out as chains of ``SystemError``, and one raised while a file is
 being zipped leaves a broken file object behind, so the DEM runs inside :func:`deferred` and
 checks between its compiled blocks.
+
+Foreign code that would replace the SIGINT handler runs inside :func:`kept`: gmsh's Python
+module sets SIGINT to the default action (gmsh 4.8, Debian 12: when it is imported; gmsh 4.13,
+Debian 13: in ``gmsh.initialize``, whose ``finalize`` then fails to put the old handler back),
+so that a Ctrl-C after the mesh was made killed the process outright, without a message, with
+status -2 and its staging directory left behind.
 """
 
 from __future__ import annotations
@@ -41,6 +47,27 @@ def installed():
             signal.signal(sig, handler)
 
 
+@contextlib.contextmanager
+def kept():
+    """Inside the block, foreign Python code cannot replace the SIGINT handler (see the module
+    docstring): ``signal.signal(SIGINT, ...)`` leaves it and returns it (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    replace = signal.signal
+
+    def keep(signum, handler):
+        if signum == signal.SIGINT:
+            return signal.getsignal(signum)
+        return replace(signum, handler)
+
+    signal.signal = keep
+    try:
+        yield
+    finally:
+        signal.signal = replace
+
+
 def check() -> None:
     """Raise the interrupt held by :func:`deferred` now (a safe point between two steps)."""
     global _pending
@@ -63,4 +90,4 @@ def deferred():
         raise KeyboardInterrupt
 
 
-__all__ = ["check", "deferred", "installed"]
+__all__ = ["check", "deferred", "installed", "kept"]

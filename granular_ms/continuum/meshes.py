@@ -38,6 +38,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
+from granular_ms import interrupts
 from granular_ms.continuum import compat
 
 logger = logging.getLogger(__name__)
@@ -214,11 +215,12 @@ def _gmsh_model(name: str, options: dict[str, float]):
     A session the caller had already opened stays open, with its current model and the
     options touched here restored.
     """
-    import gmsh
+    with interrupts.kept():  # gmsh would set SIGINT to the default action (see interrupts)
+        import gmsh
 
-    owned = not _gmsh_is_initialized(gmsh)
-    if owned:
-        gmsh.initialize(readConfigFiles=False)
+        owned = not _gmsh_is_initialized(gmsh)
+        if owned:
+            gmsh.initialize(readConfigFiles=False)
     options = {"General.Terminal": 1 if logger.isEnabledFor(logging.DEBUG) else 0, **options}
     saved = {key: gmsh.option.getNumber(key) for key in options}
     previous = gmsh.model.getCurrent()
@@ -229,7 +231,8 @@ def _gmsh_model(name: str, options: dict[str, float]):
         yield gmsh
     finally:
         if owned:
-            gmsh.finalize()
+            with interrupts.kept():
+                gmsh.finalize()
         else:
             if gmsh.model.getCurrent() == name:
                 gmsh.model.remove()
