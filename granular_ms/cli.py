@@ -22,7 +22,7 @@ import sys
 import time
 import traceback
 
-from granular_ms import __version__
+from granular_ms import __version__, interrupts
 from granular_ms.errors import GranularMSError
 
 #: Sub-command modules under ``granular_ms.commands``, in the order ``--help`` lists them.
@@ -47,14 +47,59 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _several_ranks() -> bool:
+    """True when the launcher's environment says this process is one of several MPI ranks."""
+    sizes = [os.environ.get(v, "") for v in _SIZE_VARIABLES]
+    return any(s.isdigit() and int(s) > 1 for s in sizes)
+
+
 def _mpi_world():
     """``MPI.COMM_WORLD`` when this process is one of several MPI ranks, else None."""
-    sizes = [os.environ.get(v, "") for v in _SIZE_VARIABLES]
-    if not any(s.isdigit() and int(s) > 1 for s in sizes):
+    if not _several_ranks():
         return None
     from mpi4py import MPI
 
     return MPI.COMM_WORLD if MPI.COMM_WORLD.size > 1 else None
+
+
+def _rank() -> int | None:
+    """This process's rank from the launcher's environment (None: not one of several ranks)."""
+    if not _several_ranks():
+        return None
+    for variable in ("OMPI_COMM_WORLD_RANK", "PMIX_RANK", "PMI_RANK"):
+        if os.environ.get(variable, "").isdigit():
+            return int(os.environ[variable])
+    return None
+
+
+#: Open MPI's launchers, as ``/proc/PID/comm`` names them (the parent of the ranks on its machine).
+_LAUNCHERS = ("mpirun", "mpiexec", "orterun", "prterun", "prte")
+
+
+def _launcher_stderr() -> int | None:
+    """A descriptor on the standard error of Open MPI's ``mpirun`` for rank 0 of several
+    started by it on this machine, else None: where :func:`granular_ms.interrupts.announcing`
+    writes an interrupt (``mpirun`` drops the ranks' output once interrupted)."""
+    if _rank() != 0:
+        return None
+    parent = os.getppid()
+    try:
+        with open(f"/proc/{parent}/comm", encoding="utf-8") as fh:
+            if fh.read().strip() not in _LAUNCHERS:
+                return None
+        return os.open(f"/proc/{parent}/fd/2", os.O_WRONLY | os.O_APPEND | os.O_CLOEXEC)
+    except OSError:
+        return None
+
+
+def _command_name(argv) -> str:
+    """The command ``argv`` names (``dem triaxial``), for an interrupt before it is parsed."""
+    words = [a for a in argv if not a.startswith("-")][:2]
+    return " ".join(words if words[:1] in (["dem"], ["dic"], ["demo"]) else words[:1])
+
+
+def _interrupted(name: str) -> str:
+    return f"granular-ms {name}: interrupted" if name else "granular-ms: interrupted"
 
 
 def _parse(parser: argparse.ArgumentParser, argv, comm) -> argparse.Namespace:
@@ -100,18 +145,21 @@ def _print(text: str | None) -> None:
 _MESSAGE_TAG = 17
 
 
-def _finish(comm, code: int, text: str | None, agreement) -> int:
+def _finish(comm, code: int, text: str | None, agreement, shown: bool = False) -> int:
     """Agree with the other ranks on the outcome, print once, exit with the worst code.
 
     Rank 0 prints the message (of the first rank that has one): ``mpirun`` forwards the output
     of the first rank that exits with an error, but may drop another rank's once it ends the
-    job. Rank 0 leaves first, the others a moment later.
+    job. Rank 0 leaves first, the others a moment later. ``shown``: this rank's interrupt line
+    is already out (:func:`granular_ms.interrupts.announcing`); only a traceback (-v) is left.
     """
     from granular_ms.workflows import parallel
 
+    if shown and text:
+        text = text.rpartition("\n")[0] or None
     side = parallel.side_comm(comm)
     if agreement is None:
-        agreement = parallel.agree(side, code, text is not None,
+        agreement = parallel.agree(side, code, text is not None or shown,
                                    None if code == 0 else parallel.FAILURE_WAIT)
     if agreement is None:
         # the others wait in a collective this rank will never join: end the job
@@ -137,6 +185,21 @@ def _finish(comm, code: int, text: str | None, agreement) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; an interrupt from the start on (importing the commands, starting MPI)
+    is reported as one line too."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    line = _interrupted(_command_name(argv))
+    with interrupts.installed(), interrupts.announcing(line, _launcher_stderr()):
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:  # before the command ran, or while its ranks agreed
+            # mpirun interrupts every rank: rank 0 reports it (its peers may not have met yet)
+            if not interrupts.announced() and _rank() in (None, 0):
+                _print(line)
+            return 130
+
+
+def _main(argv: list[str]) -> int:
     comm = _mpi_world()
     if comm is not None:
         from granular_ms.workflows import parallel
@@ -160,28 +223,29 @@ def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
     """Run ``fn()`` as the command ``name`` and return its exit status, reporting a failure
     as the command line does (one line, once, every rank ending; see the module docstring).
     ``comm``: the MPI world when several ranks run (default: found from the environment)."""
-    from granular_ms import interrupts
     from granular_ms.workflows.parallel import PeerFailure, side_comm
 
     if comm is False:
         comm = _mpi_world()
         if comm is not None:
             side_comm(comm)
-    code, text, agreement = 0, None, None
-    try:
-        with interrupts.installed():
+    code, text, agreement, shown = 0, None, None, False
+    stderr = None if comm is None else _launcher_stderr()
+    with interrupts.installed(), interrupts.announcing(_interrupted(name), stderr):
+        try:
             code = int(fn() or 0)
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
-        code, text = _report(exc, name, verbose)
-        agreement = getattr(exc, "granular_ms_agreement", None)
-        if isinstance(exc, PeerFailure):
-            text = None  # the rank that failed reports it
-    if comm is None:
-        _print(text)
-        return code
-    return _finish(comm, code, text, agreement)
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+        except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
+            code, text = _report(exc, name, verbose)
+            agreement = getattr(exc, "granular_ms_agreement", None)
+            shown = isinstance(exc, KeyboardInterrupt) and interrupts.announced()
+            if isinstance(exc, PeerFailure):
+                text = None  # the rank that failed reports it
+        if comm is None:
+            _print(text)
+            return code
+        return _finish(comm, code, text, agreement, shown)
 
 
 if __name__ == "__main__":
