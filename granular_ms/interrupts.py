@@ -164,13 +164,21 @@ def check() -> None:
 
 @contextlib.contextmanager
 def deferred():
-    """Hold an interrupt arriving inside the block until the block ends, then raise it."""
+    """Hold an interrupt arriving inside the block until the block ends, then raise it; also
+    in place of an error that ends the block meanwhile, which it most likely caused (Ctrl-C
+    reaches the whole process group: a compiler that FFCx runs dies of it, say)."""
     global _depth, _pending
     _depth += 1
     try:
         yield
-    finally:
+    except BaseException as exc:
         _depth -= 1
+        if _depth == 0 and _pending:
+            _pending = False
+            if not isinstance(exc, KeyboardInterrupt):
+                raise KeyboardInterrupt from exc
+        raise
+    _depth -= 1
     if _depth == 0 and _pending:
         _pending = False
         raise KeyboardInterrupt

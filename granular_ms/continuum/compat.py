@@ -13,15 +13,21 @@ from __future__ import annotations
 
 import functools
 import inspect
+import os
+import time
+from pathlib import Path
 
 import basix
 import dolfinx
 import dolfinx.fem
+import dolfinx.jit
 import dolfinx.fem.petsc  # must be imported explicitly on 0.9
 import dolfinx.io
 import dolfinx.mesh
 import numpy as np
 import ufl
+
+from granular_ms import interrupts
 
 try:  # basix >= 0.7 carries the UFL elements; 0.5 has basix.ufl_wrapper and ufl's own elements
     import basix.ufl as _basix_ufl
@@ -43,6 +49,67 @@ def _parameters(func) -> tuple[str, ...]:
         return tuple(inspect.signature(func).parameters)
     except (TypeError, ValueError):  # compiled methods without a signature
         return ()
+
+
+# --------------------------------------------------------------------------- just-in-time compilation
+
+
+def _jit_options() -> dict:
+    get = getattr(dolfinx.jit, "get_options", None) or dolfinx.jit.get_parameters
+    return get()
+
+
+def _clear_dead_compiles() -> int:
+    """Mark as failed (``.c.failed``, as FFCx does) the C files in the JIT cache that have no
+    ``.c.cached`` marker and are older than the JIT timeout: compiles of processes that were
+    killed (``mpirun`` ends its ranks 0.5 s after it is interrupted), which a later run would
+    wait for and then fail on ("JIT compilation timed out"). Returns how many."""
+    options = _jit_options()
+    cache, timeout = Path(str(options["cache_dir"])).expanduser(), float(options["timeout"])
+    cleared = 0
+    for c_file in cache.glob("*.c") if cache.is_dir() else ():
+        try:
+            if (not c_file.with_suffix(".c.cached").exists()
+                    and time.time() - c_file.stat().st_mtime > timeout):
+                os.replace(c_file, c_file.with_suffix(".c.failed"))
+                cleared += 1
+        except OSError:  # another process got there first
+            pass
+    return cleared
+
+
+_cleared = False
+
+
+def _held(compile_here):
+    """dolfinx's JIT on one process (FFCx; under MPI on rank 0 first), with an interrupt held
+    until it is over, since FFCx marks a compile as failed on an ``Exception`` only: an
+    interrupt in the middle of one left its C file behind, and the next run waited for it and
+    failed. Compiles left by killed processes are cleared once per process, and again when FFCx
+    has waited its timeout for one (a rerun just after ``mpirun`` was interrupted), which is
+    then compiled anew."""
+
+    @functools.wraps(compile_here)
+    def held(*args, **kwargs):
+        global _cleared
+        with interrupts.deferred():
+            if not _cleared:
+                _cleared = True
+                _clear_dead_compiles()
+            try:
+                return compile_here(*args, **kwargs)
+            except TimeoutError:
+                if not _clear_dead_compiles():
+                    raise
+            return compile_here(*args, **kwargs)
+
+    held.granular_ms_held = True
+    return held
+
+
+_compile_here = getattr(dolfinx.jit.ffcx_jit, "__wrapped__", None)  # inside dolfinx's MPI wrapper
+if hasattr(dolfinx.jit, "mpi_jit_decorator") and not hasattr(_compile_here, "granular_ms_held"):
+    dolfinx.jit.ffcx_jit = dolfinx.jit.mpi_jit_decorator(_held(_compile_here))
 
 
 # --------------------------------------------------------------------------- function spaces
