@@ -271,12 +271,18 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
                                    "any, is kept") from exc
     except BaseException as exc:
         agreement = None
+        # interrupted, rank 0 clears up before it waits for the others: mpirun kills the ranks
+        # 0.5 s after it is interrupted (Open MPI 5), and a peer may be held in compiled code
+        interrupted = root and isinstance(exc, KeyboardInterrupt)
+        if interrupted:
+            with interrupts.deferred():
+                stage.discard(keep_partial)
         if side is not None:
             has_message = not isinstance(exc, parallel.PeerFailure)
             agreement = parallel.agree(side, _exit_code(exc), has_message, parallel.FAILURE_WAIT)
             if agreement is not None:
                 _mark(exc, agreement)
-        if root:
+        if root and not interrupted:
             with interrupts.deferred():
                 stage.discard(keep_partial)
         elif agreement is None:
