@@ -150,6 +150,33 @@ def run_cli(args: Sequence, *, cwd: str | os.PathLike, ranks: int = 1, timeout: 
     return Result(argv, proc.returncode, out, err, time.monotonic() - t0)
 
 
+def catching_interrupts(marker: str, count: int = 1) -> Callable[[], bool]:
+    """For ``interrupt_when``: true once ``count`` granular-ms processes whose command line
+    holds ``marker`` (a path of the case's own) catch SIGTERM, as the kernel shows in
+    ``/proc/PID/status``: the command line installs its interrupt handler first thing, and an
+    interrupt from then on is to be reported (the launcher, which catches it too, is not
+    counted)."""
+    needle = os.fsencode(marker)
+
+    def ready() -> bool:
+        found = 0
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                    argv = fh.read().split(b"\0")
+                if needle not in argv or os.path.basename(argv[0]) in (b"mpirun", b"mpiexec"):
+                    continue
+                with open(f"/proc/{pid}/status", encoding="ascii") as fh:
+                    caught = next(int(line.split()[1], 16) for line in fh
+                                  if line.startswith("SigCgt:"))
+            except (OSError, StopIteration):
+                continue
+            found += bool(caught >> (signal.SIGTERM - 1) & 1)
+        return found >= count
+
+    return ready
+
+
 def assert_clean_error(res: Result, code: int, *needles: str) -> str:
     """Exit ``code``, no traceback anywhere, exactly one error line on stderr holding every
     needle (the file, key or option it names); returns that line (and records the case in
@@ -248,6 +275,6 @@ def small_triaxial(path: str | os.PathLike, *, size: float = 0.004, axial_strain
 
 
 __all__ = ["MPIRUN", "Result", "SMALL_TRIAXIAL", "TABLE_VARIABLE", "TIMEOUT", "assert_clean_error",
-           "assert_no_leftovers", "assert_success", "assert_unchanged", "cli_command",
-           "copy_tree", "environment", "leftovers", "record", "run_cli", "small_triaxial",
-           "tree_digest"]
+           "assert_no_leftovers", "assert_success", "assert_unchanged", "catching_interrupts",
+           "cli_command", "copy_tree", "environment", "leftovers", "record", "run_cli",
+           "small_triaxial", "tree_digest"]

@@ -25,7 +25,8 @@ from granular_ms import cli
 from granular_ms.errors import ComputationError, InputError
 
 from cli_cases import (assert_clean_error, assert_no_leftovers, assert_success, assert_unchanged,
-                       copy_tree, leftovers, run_cli, small_triaxial, tree_digest)
+                       catching_interrupts, copy_tree, leftovers, run_cli, small_triaxial,
+                       tree_digest)
 
 DEM = ["--particles", "120", "--axial-strain", "0.004", "--snapshot-spacing", "0.002",
        "--inertial-number", "5e-3", "--seed", "3", "--block-steps", "500", "--no-progress"]
@@ -250,18 +251,56 @@ def test_triaxial_ctrl_c_in_the_middle_leaves_the_previous_result(work, ranks):
     assert_no_leftovers(out)
 
 
-# Known defect: on Debian 13 an interrupt sometimes ends the process by the signal itself (exit
-# -2, no message, its staging directory left for the next run to clear), and under mpirun the
-# ranks may be ended before any has printed, so the one-line message is not yet guaranteed; the
-# previous result is intact either way (test above).
-@pytest.mark.xfail(strict=False, reason="the 'interrupted' line and exit 130 are not yet "
-                   "guaranteed (Debian 13, mpirun)")
+def _assert_interrupted(res, ranks: int, command: str = "triaxial") -> None:
+    """Exit 130 (under mpirun: mpirun's own 1, whatever the ranks return), and on stderr one
+    line ``granular-ms COMMAND: interrupted`` besides the log, no traceback."""
+    line = assert_clean_error(res, 130 if ranks == 1 else 1)
+    assert line == f"granular-ms {command}: interrupted", res.describe()
+    others = [x for x in res.stderr.splitlines()
+              if not x.startswith(("INFO ", "WARNING ", "DEBUG ")) and x != line]
+    assert others == [], res.describe()
+
+
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_triaxial_ctrl_c_reports_one_line(work, ranks):
     res, out, _ = _interrupted_triaxial(work, ranks)
-    # Open MPI's mpirun exits 1 when it is interrupted; a single process exits 130
-    assert_clean_error(res, 130 if ranks == 1 else 1)
-    assert res.error_lines[0].endswith("triaxial: interrupted")
+    _assert_interrupted(res, ranks)
+    if ranks == 1:  # under mpirun the launcher may kill rank 0 first; the next run clears up
+        assert_no_leftovers(out)
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_ctrl_c_at_start_up_reports_one_line(work, ranks):
+    # the moment is the program's own: every rank has installed its interrupt handler, first
+    # thing (before that, Python is starting: see docs/errors-and-outputs.md)
+    cfg = _config(work, "startup.toml")
+    out = work / "triaxial"
+    before = tree_digest(out)
+    res = run_cli(["triaxial", cfg, "--out", "triaxial"], cwd=work, ranks=ranks,
+                  interrupt_when=catching_interrupts(str(cfg), ranks))
+    _assert_interrupted(res, ranks)
+    assert_unchanged(out, before)
+
+
+def _compiling(cache: Path):
+    """True while FFCx compiles into ``cache``: a C file without its ``.c.cached`` marker."""
+    return lambda: any(not os.path.exists(f"{c}.cached")
+                       for c in glob.glob(str(cache / "fenics" / "*.c")))
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_ctrl_c_during_a_jit_compile_and_the_next_run_compiles(work, ranks):
+    # a JIT cache of its own, so that the forms are compiled; under mpirun rank 0 is killed in
+    # the middle of the compile, and the rerun waits for it (FFCx's timeout), then compiles
+    env = {"XDG_CACHE_HOME": str(work / "xdg")}
+    out = work / "triaxial"
+    before = tree_digest(out)
+    command = ["triaxial", "small.toml", "--out", "triaxial"]
+    res = run_cli(command, cwd=work, ranks=ranks, env=env,
+                  interrupt_when=_compiling(work / "xdg"))
+    _assert_interrupted(res, ranks)
+    assert_unchanged(out, before)
+    assert_success(run_cli(command, cwd=work, ranks=ranks, env=env))
     assert_no_leftovers(out)
 
 

@@ -1,0 +1,115 @@
+"""granular_ms.interrupts: Ctrl-C as one KeyboardInterrupt at a moment where it is safe.
+
+Signals are sent to this process itself, inside :func:`interrupts.installed`, which puts the
+previous handlers back afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import sys
+import time
+
+import pytest
+
+from granular_ms import interrupts
+
+
+def _wait_for_interrupt(seconds: float = 5.0) -> None:
+    """Let the interpreter run until the interrupt comes (or fail after ``seconds``)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        time.sleep(0.01)
+    pytest.fail("no interrupt came")
+
+
+def test_sigterm_is_an_interrupt_and_the_handlers_come_back():
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.installed():
+            os.kill(os.getpid(), signal.SIGTERM)
+            _wait_for_interrupt()
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+
+
+def test_foreign_code_cannot_take_sigint_inside_kept():
+    # gmsh's Python module sets SIGINT to the default action, when imported (4.8) or initialised
+    with interrupts.installed():
+        mine = signal.getsignal(signal.SIGINT)
+        with interrupts.kept():
+            assert signal.signal(signal.SIGINT, signal.SIG_DFL) is mine
+            assert signal.getsignal(signal.SIGINT) is mine
+            previous = signal.signal(signal.SIGUSR1, signal.SIG_IGN)  # other signals: as usual
+            assert signal.getsignal(signal.SIGUSR1) == signal.SIG_IGN
+            signal.signal(signal.SIGUSR1, previous)
+        assert signal.signal is not None and signal.getsignal(signal.SIGINT) is mine
+
+
+def test_an_interrupt_is_held_until_the_deferred_block_ends():
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.installed(), interrupts.deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            done.append(True)
+    assert done == [True]
+
+
+def test_an_error_ending_a_deferred_block_while_an_interrupt_is_held_is_the_interrupt():
+    # Ctrl-C reaches the whole process group: a compiler FFCx runs dies of it, and FFCx raises
+    with pytest.raises(KeyboardInterrupt) as info:
+        with interrupts.installed(), interrupts.deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            raise RuntimeError("the compiler was killed")
+    assert isinstance(info.value.__cause__, RuntimeError)
+    with interrupts.installed(), interrupts.deferred():  # nothing is left pending
+        pass
+
+
+def test_an_interrupt_during_an_import_comes_once_the_import_is_over(tmp_path, monkeypatch):
+    # numpy turns an exception raised while its C extension loads into an ImportError
+    (tmp_path / "slow_module_for_interrupts.py").write_text(
+        "import os, signal, time\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(0.2)\n"
+        "COMPLETE = True\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.installed():
+            import slow_module_for_interrupts  # noqa: F401
+            _wait_for_interrupt()
+    assert sys.modules["slow_module_for_interrupts"].COMPLETE
+
+
+def _read_all(fd: int, seconds: float = 10.0) -> bytes:
+    data, t0 = b"", time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        if select.select([fd], [], [], 0.1)[0]:
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                return data
+            data += chunk
+    return data
+
+
+def test_announcing_writes_the_line_once_at_the_signal():
+    read, write = os.pipe()
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.installed(), interrupts.announcing("granular-ms x: interrupted", write):
+            os.kill(os.getpid(), signal.SIGTERM)
+            _wait_for_interrupt()
+    assert interrupts.announced()
+    assert _read_all(read) == b"granular-ms x: interrupted\n"  # the helper has ended
+    os.close(read)
+
+
+def test_announcing_writes_nothing_without_a_signal():
+    read, write = os.pipe()
+    with interrupts.installed(), interrupts.announcing("granular-ms x: interrupted", write):
+        pass
+    assert not interrupts.announced()
+    assert _read_all(read) == b""
+    os.close(read)
