@@ -85,7 +85,17 @@ def on_root(comm, fn: Callable[[], T], what: str = "work on rank 0") -> T:
         except Exception as exc:
             error, original = (RootError, f"{what} failed on rank 0: {type(exc).__name__}: {exc}",
                                1, True), exc
-    _wait(comm.Ibarrier(), None)
+        except KeyboardInterrupt:
+            # mpirun interrupts every rank: the others leave their barrier below too; join it,
+            # so that no collective is left pending (Open MPI prints errors for one at exit)
+            _ABANDONED.append(comm.Ibarrier())
+            raise
+    barrier = comm.Ibarrier()
+    try:
+        _wait(barrier, None)
+    except KeyboardInterrupt:
+        _ABANDONED.append(barrier)  # rank 0 joins it (above); MPI owns the request until then
+        raise
     result, error = comm.bcast((result, error) if comm.rank == 0 else None, root=0)
     if error is not None:
         cls, message, code, unexpected = error
