@@ -76,18 +76,17 @@ def _rank() -> int | None:
 _LAUNCHERS = ("mpirun", "mpiexec", "orterun", "prterun", "prte")
 
 
-def _launcher_stderr() -> int | None:
-    """A descriptor on the standard error of Open MPI's ``mpirun`` for rank 0 of several
-    started by it on this machine, else None: where :func:`granular_ms.interrupts.announcing`
-    writes an interrupt (``mpirun`` drops the ranks' output once interrupted)."""
+def _launcher() -> int | None:
+    """The pid of Open MPI's ``mpirun`` when this process is rank 0 of several and ``mpirun``
+    started it on this machine (its parent), else None: an interrupt is then reported through
+    ``mpirun``'s own standard error (:func:`granular_ms.interrupts.installed`), since ``mpirun``
+    drops the ranks' output once interrupted."""
     if _rank() != 0:
         return None
     parent = os.getppid()
     try:
         with open(f"/proc/{parent}/comm", encoding="utf-8") as fh:
-            if fh.read().strip() not in _LAUNCHERS:
-                return None
-        return os.open(f"/proc/{parent}/fd/2", os.O_WRONLY | os.O_APPEND | os.O_CLOEXEC)
+            return parent if fh.read().strip() in _LAUNCHERS else None
     except OSError:
         return None
 
@@ -151,7 +150,8 @@ def _finish(comm, code: int, text: str | None, agreement, shown: bool = False) -
     Rank 0 prints the message (of the first rank that has one): ``mpirun`` forwards the output
     of the first rank that exits with an error, but may drop another rank's once it ends the
     job. Rank 0 leaves first, the others a moment later. ``shown``: this rank's interrupt line
-    is already out (:func:`granular_ms.interrupts.announcing`); only a traceback (-v) is left.
+    is another process's to print (:func:`granular_ms.interrupts.installed`); only a traceback
+    (-v) is left.
     """
     from granular_ms.workflows import parallel
 
@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     is reported as one line too."""
     argv = sys.argv[1:] if argv is None else list(argv)
     line = _interrupted(_command_name(argv))
-    with interrupts.installed(), interrupts.announcing(line, _launcher_stderr()):
+    with interrupts.installed(line, _launcher()):
         try:
             return _main(argv)
         except KeyboardInterrupt:  # before the command ran, or while its ranks agreed
@@ -230,8 +230,7 @@ def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
         if comm is not None:
             side_comm(comm)
     code, text, agreement, shown = 0, None, None, False
-    stderr = None if comm is None else _launcher_stderr()
-    with interrupts.installed(), interrupts.announcing(_interrupted(name), stderr):
+    with interrupts.installed(_interrupted(name), None if comm is None else _launcher()):
         try:
             code = int(fn() or 0)
         except SystemExit as exc:

@@ -17,14 +17,16 @@ Debian 13: in ``gmsh.initialize``, whose ``finalize`` then fails to put the old 
 so that a Ctrl-C after the mesh was made killed the process outright, without a message, with
 status -2 and its staging directory left behind.
 
-Under ``mpirun``, rank 0 runs inside :func:`announcing`: the interrupt's one line is written at
-the moment the signal arrives, by a helper process, straight to the launcher's own standard
-error. Open MPI's launcher, once interrupted, no longer forwards what the ranks print (Open MPI
-5: from that moment on; it sends them SIGTERM 0.25 s later and SIGKILL 0.5 s later; Open MPI 4:
-SIGTERM after 1 s, SIGKILL after 2 s), and a rank whose interpreter is held by compiled code or
-blocked in an MPI collective cannot print in time anyway. Python's own C-level handler writes
-the signal's number to its wakeup descriptor at once, without the interpreter; the helper
-waits on that pipe, in a session of its own so that the launcher's kill does not reach it.
+Under ``mpirun``, rank 0 passes :func:`installed` the launcher's pid: the interrupt's one line
+is then written by a helper process, straight to the launcher's own standard error. Open MPI's
+launcher, once interrupted, no longer forwards what the ranks print (Open MPI 5: from that
+moment on; it sends them SIGTERM 0.25 s later and SIGKILL 0.5 s later; Open MPI 4: SIGTERM
+after 1 s, SIGKILL after 2 s), and a rank whose interpreter is held by compiled code or blocked
+in an MPI collective cannot print in time anyway. The helper joins the launcher's process
+group, so it receives the terminal's Ctrl-C together with the launcher, and only that: when
+the launcher ends the job for another reason (a rank's ``MPI_Abort`` after its own message, a
+rank that failed) it signals the ranks alone, and nothing is added to their report. Rank 0 then
+leaves the interrupt line to the helper.
 """
 
 from __future__ import annotations
@@ -42,15 +44,19 @@ _pending = False
 _helper = None
 _announced = False
 
-#: The helper of :func:`announcing`: writes the line (argv[1]) once a SIGINT or SIGTERM number
-#: arrives on stdin, and reads on to the end of file (a closed pipe would make Python complain
-#: of every later signal).
-_HELPER = """import os, sys
-line = sys.argv[1].encode() + b"\\n"
-for chunk in iter(lambda: os.read(0, 64), b""):
-    if line and {2, 15} & set(chunk):
-        os.write(2, line)
-        line = b""
+#: The helper of :func:`installed`: in the launcher's process group, it writes the line
+#: (argv[1]) once SIGINT or SIGTERM reaches that group, until rank 0 ends (end of file on stdin).
+#: It starts with the signals blocked (inherited), so that none is lost while Python starts.
+_HELPER = """import os, signal, sys
+line = [sys.argv[1].encode() + b"\\n"]
+def say(signum, frame):
+    if line:
+        os.write(2, line.pop())
+for sig in (signal.SIGINT, signal.SIGTERM):
+    signal.signal(sig, say)
+signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
+while os.read(0, 64):
+    pass
 """
 
 
@@ -78,18 +84,57 @@ def _handler(signum, frame):
     raise KeyboardInterrupt
 
 
+def _start_helper(line: str, launcher: int):
+    """The helper of :func:`installed` and the write end of its stdin, or None."""
+    try:
+        stderr = os.open(f"/proc/{launcher}/fd/2", os.O_WRONLY | os.O_APPEND | os.O_CLOEXEC)
+    except OSError:
+        return None
+    read, write = os.pipe()
+    try:
+        helper = subprocess.Popen([sys.executable, "-I", "-S", "-c", _HELPER, line], stdin=read,
+                                  stdout=subprocess.DEVNULL, stderr=stderr,
+                                  process_group=os.getpgid(launcher))
+    except (OSError, subprocess.SubprocessError):
+        os.close(write)
+        return None
+    finally:
+        os.close(read)
+        os.close(stderr)
+    return helper, write
+
+
 @contextlib.contextmanager
-def installed():
-    """Route SIGINT and SIGTERM to :func:`_handler` inside the block (main thread only)."""
+def installed(line: str | None = None, launcher: int | None = None):
+    """Route SIGINT and SIGTERM to :func:`_handler` inside the block (main thread only).
+
+    ``launcher``: the pid of the ``mpirun`` that started this process, rank 0, on this machine;
+    a helper then writes ``line`` to its standard error when it is interrupted (see the module
+    docstring), and :func:`announced` tells this process that the line is not its to print.
+    """
+    global _helper, _announced
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {sig: signal.signal(sig, _handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    signals = (signal.SIGINT, signal.SIGTERM)
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, signals)  # none is lost in between
+    try:
+        helper = None
+        if line is not None and launcher is not None and _helper is None:
+            helper = _start_helper(line, launcher)
+            if helper is not None:
+                _helper, _announced = helper, False
+        previous = {sig: signal.signal(sig, _handler) for sig in signals}
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     try:
         yield
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if helper is not None:
+            _helper = None
+            os.close(helper[1])  # the helper ends; it is not waited for (a wait could be cut)
 
 
 @contextlib.contextmanager
@@ -113,44 +158,10 @@ def kept():
         signal.signal = replace
 
 
-@contextlib.contextmanager
-def announcing(line: str, fd: int | None):
-    """Inside the block, the first SIGINT or SIGTERM writes ``line`` to the descriptor ``fd``
-    at once, whatever this process is doing (see the module docstring); ``fd`` is closed here.
-    Nothing is done with ``fd`` None, off the main thread, or inside another such block."""
-    global _helper, _announced
-    if fd is None or _helper is not None or threading.current_thread() is not threading.main_thread():
-        if fd is not None:
-            os.close(fd)
-        yield
-        return
-    read, write = os.pipe()
-    try:
-        os.set_blocking(write, False)
-        helper = subprocess.Popen([sys.executable, "-I", "-S", "-c", _HELPER, line], stdin=read,
-                                  stdout=subprocess.DEVNULL, stderr=fd, start_new_session=True)
-    except OSError:
-        helper = None
-        os.close(write)
-    finally:
-        os.close(read)
-        os.close(fd)
-    if helper is None:
-        yield
-        return
-    previous = signal.set_wakeup_fd(write, warn_on_full_buffer=False)
-    _helper, _announced = helper, False
-    try:
-        yield
-    finally:
-        # not waited for: it ends at end of file, and a wait here could itself be interrupted
-        _helper = None
-        signal.set_wakeup_fd(previous)
-        os.close(write)
-
-
 def announced() -> bool:
-    """True when an interrupt this process received was written out by :func:`announcing`."""
+    """True when this process was interrupted while a helper of :func:`installed` was there to
+    write the line (it has, if the launcher was interrupted; else the launcher ends the job
+    for a reason another rank reports)."""
     return _announced
 
 
@@ -184,4 +195,4 @@ def deferred():
         raise KeyboardInterrupt
 
 
-__all__ = ["announced", "announcing", "check", "deferred", "installed", "kept"]
+__all__ = ["announced", "check", "deferred", "installed", "kept"]

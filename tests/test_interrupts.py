@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import select
 import signal
+import subprocess
 import sys
 import time
 
@@ -84,32 +85,49 @@ def test_an_interrupt_during_an_import_comes_once_the_import_is_over(tmp_path, m
     assert sys.modules["slow_module_for_interrupts"].COMPLETE
 
 
-def _read_all(fd: int, seconds: float = 10.0) -> bytes:
+def _read(fd: int, until: bytes | None, seconds: float = 10.0) -> bytes:
+    """What arrives on ``fd`` until ``until`` is in it, or until end of file (``until`` None)."""
     data, t0 = b"", time.monotonic()
-    while time.monotonic() - t0 < seconds:
+    while time.monotonic() - t0 < seconds and (until is None or until not in data):
         if select.select([fd], [], [], 0.1)[0]:
             chunk = os.read(fd, 4096)
             if not chunk:
-                return data
+                break
             data += chunk
     return data
 
 
-def test_announcing_writes_the_line_once_at_the_signal():
+@pytest.fixture
+def launcher():
+    """A stand-in for mpirun: a process group of its own in this session, its stderr a pipe;
+    yields (pid, read end)."""
     read, write = os.pipe()
+    proc = subprocess.Popen(["sleep", "60"], stderr=write, process_group=0)
+    os.close(write)
+    yield proc.pid, read
+    proc.kill()
+    proc.wait()
+    os.close(read)
+
+
+def test_the_helper_writes_the_line_once_when_the_launcher_is_interrupted(launcher):
+    pid, stderr = launcher
+    with interrupts.installed("granular-ms x: interrupted", pid):
+        time.sleep(0.5)  # the helper starts with the signals blocked: none is lost meanwhile
+        os.killpg(pid, signal.SIGINT)  # the terminal's Ctrl-C, to the launcher's group
+        assert _read(stderr, b"\n") == b"granular-ms x: interrupted\n"
+        os.killpg(pid, signal.SIGTERM)
+    assert not interrupts.announced()  # this process was not interrupted
+    assert _read(stderr, None) == b""  # once; the helper ended with the block
+
+
+def test_the_helper_is_silent_when_only_the_ranks_are_signalled(launcher):
+    # mpirun ending the job after a rank's MPI_Abort: the rank has printed its own message
+    pid, stderr = launcher
     with pytest.raises(KeyboardInterrupt):
-        with interrupts.installed(), interrupts.announcing("granular-ms x: interrupted", write):
+        with interrupts.installed("granular-ms x: interrupted", pid):
             os.kill(os.getpid(), signal.SIGTERM)
             _wait_for_interrupt()
-    assert interrupts.announced()
-    assert _read_all(read) == b"granular-ms x: interrupted\n"  # the helper has ended
-    os.close(read)
-
-
-def test_announcing_writes_nothing_without_a_signal():
-    read, write = os.pipe()
-    with interrupts.installed(), interrupts.announcing("granular-ms x: interrupted", write):
-        pass
-    assert not interrupts.announced()
-    assert _read_all(read) == b""
-    os.close(read)
+    assert interrupts.announced()  # this process leaves the line to the helper
+    os.kill(pid, signal.SIGKILL)
+    assert _read(stderr, None) == b""
