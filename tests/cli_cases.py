@@ -36,6 +36,8 @@ import pytest
 TIMEOUT = 180
 #: The Open MPI launcher, as the Makefile calls it.
 MPIRUN = ("mpirun", "--allow-run-as-root", "--oversubscribe")
+#: The names the launcher's process may have (Open MPI 5's mpirun runs prterun).
+LAUNCHERS = (b"mpirun", b"mpiexec", b"orterun", b"prterun", b"prte")
 
 #: ``demos/triaxial_constant.toml`` made small (a few seconds on one core).
 SMALL_TRIAXIAL = """\
@@ -150,13 +152,24 @@ def run_cli(args: Sequence, *, cwd: str | os.PathLike, ranks: int = 1, timeout: 
     return Result(argv, proc.returncode, out, err, time.monotonic() - t0)
 
 
-def catching_interrupts(marker: str, count: int = 1) -> Callable[[], bool]:
+def catching_interrupts(marker: str, count: int = 1, mpi: bool = False) -> Callable[[], bool]:
     """For ``interrupt_when``: true once ``count`` granular-ms processes whose command line
     holds ``marker`` (a path of the case's own) catch SIGTERM, as the kernel shows in
     ``/proc/PID/status``: the command line installs its interrupt handler first thing, and an
     interrupt from then on is to be reported (the launcher, which catches it too, is not
-    counted)."""
+    counted). ``mpi``: and have started MPI (a socket to the launcher among their descriptors):
+    Open MPI 5's launcher itself may crash when it is interrupted before (libpmix, -11)."""
     needle = os.fsencode(marker)
+
+    def socket(path: str) -> bool:
+        try:
+            return os.readlink(path).startswith("socket:")
+        except OSError:  # closed meanwhile
+            return False
+
+    def started(pid: str) -> bool:
+        with os.scandir(f"/proc/{pid}/fd") as fds:
+            return any(socket(fd.path) for fd in fds)
 
     def ready() -> bool:
         found = 0
@@ -164,14 +177,14 @@ def catching_interrupts(marker: str, count: int = 1) -> Callable[[], bool]:
             try:
                 with open(f"/proc/{pid}/cmdline", "rb") as fh:
                     argv = fh.read().split(b"\0")
-                if needle not in argv or os.path.basename(argv[0]) in (b"mpirun", b"mpiexec"):
+                if needle not in argv or os.path.basename(argv[0]) in LAUNCHERS:
                     continue
                 with open(f"/proc/{pid}/status", encoding="ascii") as fh:
                     caught = next(int(line.split()[1], 16) for line in fh
                                   if line.startswith("SigCgt:"))
+                found += bool(caught >> (signal.SIGTERM - 1) & 1) and (not mpi or started(pid))
             except (OSError, StopIteration):
                 continue
-            found += bool(caught >> (signal.SIGTERM - 1) & 1)
         return found >= count
 
     return ready

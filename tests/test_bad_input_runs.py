@@ -17,6 +17,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -272,12 +273,13 @@ def test_triaxial_ctrl_c_reports_one_line(work, ranks):
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_ctrl_c_at_start_up_reports_one_line(work, ranks):
     # the moment is the program's own: every rank has installed its interrupt handler, first
-    # thing (before that, Python is starting: see docs/errors-and-outputs.md)
-    cfg = _config(work, "startup.toml")
+    # thing (before that, Python is starting: see docs/errors-and-outputs.md), and under mpirun
+    # has started MPI; the configuration's name is the case's own, to find its processes
+    cfg = _config(work, f"startup-{os.getpid()}-{time.monotonic_ns()}.toml")
     out = work / "triaxial"
     before = tree_digest(out)
     res = run_cli(["triaxial", cfg, "--out", "triaxial"], cwd=work, ranks=ranks,
-                  interrupt_when=catching_interrupts(str(cfg), ranks))
+                  interrupt_when=catching_interrupts(str(cfg), ranks, mpi=ranks > 1))
     _assert_interrupted(res, ranks)
     assert_unchanged(out, before)
 
