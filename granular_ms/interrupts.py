@@ -43,6 +43,7 @@ _depth = 0
 _pending = False
 _helper = None
 _announced = False
+_ended: list = []
 
 #: The helper of :func:`installed`: in the launcher's process group, it writes the line
 #: (argv[1]) once SIGINT or SIGTERM reaches that group, until rank 0 ends (end of file on stdin).
@@ -135,6 +136,7 @@ def installed(line: str | None = None, launcher: int | None = None):
         if helper is not None:
             _helper = None
             os.close(helper[1])  # the helper ends; it is not waited for (a wait could be cut)
+            _ended.append(helper[0])  # nor dropped: Popen warns of a child it has not waited for
 
 
 @contextlib.contextmanager
