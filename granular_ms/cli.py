@@ -189,14 +189,20 @@ def main(argv: list[str] | None = None) -> int:
     is reported as one line too."""
     argv = sys.argv[1:] if argv is None else list(argv)
     line = _interrupted(_command_name(argv))
-    with interrupts.installed(line, _launcher()):
-        try:
+    try:
+        with interrupts.installed(line, _launcher()):
             return _main(argv)
-        except KeyboardInterrupt:  # before the command ran, or while its ranks agreed
-            # mpirun interrupts every rank: rank 0 reports it (its peers may not have met yet)
-            if not interrupts.announced() and _rank() in (None, 0):
-                _print(line)
-            return 130
+    except KeyboardInterrupt:  # before the command ran (or while the handler was put in place)
+        return _interrupted_exit(line, _rank() in (None, 0))
+
+
+def _interrupted_exit(line: str, reporter: bool) -> int:
+    """Status 130 for an interrupt outside the command itself; ``line`` printed by the process
+    that reports (rank 0: mpirun interrupts every rank, and they may not have met yet), unless
+    a helper of :func:`granular_ms.interrupts.installed` has."""
+    if reporter and not interrupts.announced():
+        _print(line)
+    return 130
 
 
 def _main(argv: list[str]) -> int:
@@ -230,21 +236,24 @@ def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
         if comm is not None:
             side_comm(comm)
     code, text, agreement, shown = 0, None, None, False
-    with interrupts.installed(_interrupted(name), None if comm is None else _launcher()):
-        try:
-            code = int(fn() or 0)
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-        except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
-            code, text = _report(exc, name, verbose)
-            agreement = getattr(exc, "granular_ms_agreement", None)
-            shown = isinstance(exc, KeyboardInterrupt) and interrupts.announced()
-            if isinstance(exc, PeerFailure):
-                text = None  # the rank that failed reports it
-        if comm is None:
-            _print(text)
-            return code
-        return _finish(comm, code, text, agreement, shown)
+    try:
+        with interrupts.installed(_interrupted(name), None if comm is None else _launcher()):
+            try:
+                code = int(fn() or 0)
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else 1
+            except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
+                code, text = _report(exc, name, verbose)
+                agreement = getattr(exc, "granular_ms_agreement", None)
+                shown = isinstance(exc, KeyboardInterrupt) and interrupts.announced()
+                if isinstance(exc, PeerFailure):
+                    text = None  # the rank that failed reports it
+            if comm is None:
+                _print(text)
+                return code
+            return _finish(comm, code, text, agreement, shown)
+    except KeyboardInterrupt:  # as the handler was put in place, or while the ranks agreed
+        return _interrupted_exit(_interrupted(name), comm is None or comm.rank == 0)
 
 
 if __name__ == "__main__":

@@ -112,6 +112,8 @@ def installed(line: str | None = None, launcher: int | None = None):
     ``launcher``: the pid of the ``mpirun`` that started this process, rank 0, on this machine;
     a helper then writes ``line`` to its standard error when it is interrupted (see the module
     docstring), and :func:`announced` tells this process that the line is not its to print.
+    The signals are blocked while this is set up: one that came meanwhile is raised as the
+    block is entered, so the caller catches ``KeyboardInterrupt`` around the ``with``.
     """
     global _helper, _announced
     if threading.current_thread() is not threading.main_thread():

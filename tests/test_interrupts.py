@@ -131,3 +131,21 @@ def test_the_helper_is_silent_when_only_the_ranks_are_signalled(launcher):
     assert interrupts.announced()  # this process leaves the line to the helper
     os.kill(pid, signal.SIGKILL)
     assert _read(stderr, None) == b""
+
+
+def test_an_interrupt_while_the_handler_is_put_in_place_is_one_line():
+    # the signals are blocked meanwhile; the interrupt comes as the block is entered
+    code = """if True:
+        import os, signal, sys
+        from granular_ms import cli
+        real = signal.signal
+        def signal_meanwhile(sig, handler):
+            signal.signal = real
+            os.kill(os.getpid(), signal.SIGINT)
+            return real(sig, handler)
+        signal.signal = signal_meanwhile
+        sys.exit(cli.main(["info"]))
+    """
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 130, res.stderr
+    assert res.stderr == "granular-ms info: interrupted\n"
