@@ -51,8 +51,10 @@ _ended: list = []
 _HELPER = """import os, signal, sys
 line = [sys.argv[1].encode() + b"\\n"]
 def say(signum, frame):
-    if line:
+    try:
         os.write(2, line.pop())
+    except (IndexError, OSError):  # said once already, or nowhere to say it
+        pass
 for sig in (signal.SIGINT, signal.SIGTERM):
     signal.signal(sig, say)
 signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
