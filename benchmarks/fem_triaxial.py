@@ -25,7 +25,8 @@ def inner(args) -> None:
     from mpi4py import MPI
 
     from granular_ms.continuum import compat, drucker_prager, meshes
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver
+    from granular_ms.continuum.triaxial import TriaxialSolver
+    from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.constant import ConstantField
 
     comm = MPI.COMM_WORLD

@@ -45,7 +45,8 @@ def inner(cell: str, size: float, linear: str) -> None:
 
     from granular_ms import estimate
     from granular_ms.continuum import meshes
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver
+    from granular_ms.continuum.triaxial import TriaxialSolver
+    from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.constant import ConstantField
 
     base = _rss_mb()

@@ -39,6 +39,7 @@ from typing import Any
 
 from granular_ms import config_keys as keys
 from granular_ms.errors import InputError
+from granular_ms.settings import Loading, Material, SolverOptions
 from granular_ms.validation import check_table, first_non_finite, toml_repr, where
 
 TABLES = ("mesh", "material", "loading", "solver", "provider", "output")
@@ -138,8 +139,6 @@ def _dataclass(cls, table: dict, source: str):
 
 def from_dict(data: dict[str, Any], source: str = "<dict>") -> RunConfig:
     """Validate a parsed configuration; every error names ``source``, the table and the key."""
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions
-
     unknown = sorted(t for t in data if t not in TABLES)
     if unknown:
         raise ConfigError(f"{source}: unknown table(s) {unknown}; allowed: {', '.join(TABLES)}")

@@ -3,7 +3,7 @@
 The tables ``[mesh]`` (one key set per kind), ``[material]``, ``[loading]``, ``[solver]``,
 ``[output]``, ``[provider]`` (one key set per built-in provider) and ``[provider.triaxial]``
 (the built-in DEM's triaxial test) are lists of :class:`~granular_ms.validation.Key`. The
-dataclasses that use them (:class:`~granular_ms.continuum.triaxial.Material`, ``Loading``,
+dataclasses that use them (:class:`~granular_ms.settings.Material`, ``Loading``,
 ``SolverOptions``, :class:`~granular_ms.dem.triaxial.TriaxialConfig`) check their fields with
 the same keys, the command lines build their option types from them
 (:mod:`granular_ms.commands.types`), and ``docs/configuration.md`` is generated from them

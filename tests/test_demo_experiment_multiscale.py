@@ -136,7 +136,7 @@ def test_schedule_lands_on_the_stages():
 
 
 def test_loading_schedule_is_checked():
-    from granular_ms.continuum.triaxial import Loading
+    from granular_ms.settings import Loading
 
     ok = Loading(100e3, 0.06, 3, schedule=(0.01, 0.03, 0.06))
     assert ok.axial_strains() == pytest.approx([0.0, 0.01, 0.03, 0.06])

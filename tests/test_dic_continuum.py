@@ -78,7 +78,8 @@ class Recorder:
 
 def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
     from granular_ms.continuum import meshes
-    from granular_ms.continuum.triaxial import Loading, Material, TriaxialSolver
+    from granular_ms.continuum.triaxial import TriaxialSolver
+    from granular_ms.settings import Loading, Material
 
     root, a = experiment
     out = root / "out"

@@ -17,7 +17,8 @@ import dolfinx  # noqa: E402,F401
 
 from granular_ms import config, providers  # noqa: E402
 from granular_ms.continuum import meshes  # noqa: E402
-from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver  # noqa: E402
+from granular_ms.continuum.triaxial import TriaxialSolver  # noqa: E402
+from granular_ms.settings import Loading, Material, SolverOptions  # noqa: E402
 from granular_ms.micro import load_snapshots, piv_histories  # noqa: E402
 from granular_ms.multiscale import run_triaxial  # noqa: E402
 

@@ -17,11 +17,11 @@ import dolfinx  # noqa: E402,F401
 from granular_ms import config  # noqa: E402
 from granular_ms.continuum import meshes  # noqa: E402
 from granular_ms.continuum.drucker_prager import limit_deviator_triaxial  # noqa: E402
-from granular_ms.continuum.triaxial import (  # noqa: E402
-    ConvergenceError, Loading, Material, SolverOptions, TriaxialSolver)
+from granular_ms.continuum.triaxial import ConvergenceError, TriaxialSolver  # noqa: E402
 from granular_ms.multiscale import run_triaxial  # noqa: E402
 from granular_ms.providers.constant import ConstantField  # noqa: E402
 from granular_ms.providers.table import TableField  # noqa: E402
+from granular_ms.settings import Loading, Material, SolverOptions  # noqa: E402
 
 pytestmark = pytest.mark.mpi
 

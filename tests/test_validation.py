@@ -89,7 +89,7 @@ def _with(table: str, **changes) -> dict:
 
 
 def test_the_dataclasses_check_what_the_file_would():
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions
+    from granular_ms.settings import Loading, Material, SolverOptions
 
     with pytest.raises(InputError, match=r"\[loading\] confining = 0: must be > 0 \(Pa\)"):
         Loading(0, 0.01, 3)

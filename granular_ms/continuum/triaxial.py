@@ -27,84 +27,20 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
-from granular_ms import config_keys, tensors
+from granular_ms import tensors
 from granular_ms.continuum import compat, drucker_prager, linear_solver
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
-from granular_ms.errors import ComputationError, GranularMSError, InputError
+from granular_ms.errors import ComputationError, GranularMSError
 from granular_ms.providers.base import (PIVField, PointQuery, ProviderError, answer_problem,
                                        provider_label, renamed)
-from granular_ms.validation import check_fields
+from granular_ms.settings import PLATENS, Loading, Material, SolverOptions
 
 logger = logging.getLogger(__name__)
-
-PLATENS = ("frictionless", "rough")
 
 
 class ConvergenceError(ComputationError):
     """Newton failed even after the allowed number of step cuts."""
-
-
-@dataclass(frozen=True)
-class Material:
-    """Isotropic elasticity: shear modulus ``G`` (Pa) and Poisson's ratio ``nu``."""
-
-    shear_modulus: float
-    poisson: float = 0.3
-
-    def __post_init__(self):
-        check_fields(self, config_keys.MATERIAL, "material")
-
-    @property
-    def bulk_modulus(self) -> float:
-        """K = 2G(1 + ν) / (3(1 − 2ν)), Pa."""
-        return 2 * self.shear_modulus * (1 + self.poisson) / (3 * (1 - 2 * self.poisson))
-
-
-@dataclass(frozen=True)
-class Loading:
-    """Triaxial loading. Magnitudes are positive: ``confining`` σ_c in Pa, ``axial_strain`` ε_a.
-
-    The ``steps`` load steps are equal unless ``schedule`` gives the axial strain (magnitude) at
-    the end of each step: ``steps`` increasing values ending at ``axial_strain`` (e.g. to land on
-    the recorded stages of an experiment).
-    """
-
-    confining: float
-    axial_strain: float
-    steps: int
-    platens: str = "frictionless"
-    schedule: tuple | None = None
-
-    def __post_init__(self):
-        check_fields(self, config_keys.LOADING, "loading")
-        if self.schedule is not None:
-            sched = tuple(float(v) for v in self.schedule)
-            object.__setattr__(self, "schedule", sched)
-            if len(sched) != self.steps or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
-                raise InputError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
-                                 f"ending at axial_strain = {self.axial_strain!r}, found {list(sched)}")
-
-    def axial_strains(self) -> np.ndarray:
-        """Axial strain magnitude at the start and the end of every step ``(steps + 1,)``."""
-        if self.schedule is not None:
-            return np.concatenate([[0.0], self.schedule])
-        return self.axial_strain * np.arange(self.steps + 1) / self.steps
-
-
-@dataclass(frozen=True)
-class SolverOptions:
-    """Newton and linear-solver settings (the ``[solver]`` table)."""
-
-    linear: str = "mumps"
-    tangent: str = "consistent"
-    rtol: float = 1e-9
-    max_iterations: int = 25
-    max_cuts: int = 6
-    displacement_degree: int | None = None  # default: 1 on hexahedra, 2 on tetrahedra
-
-    def __post_init__(self):
-        check_fields(self, config_keys.SOLVER, "solver")
 
 
 @dataclass
@@ -131,7 +67,7 @@ class TriaxialSolver:
 
     Args:
         tagged: mesh with facet tags BOTTOM, TOP and LATERAL (see :mod:`granular_ms.continuum.meshes`).
-        material, loading, options: see the dataclasses of this module.
+        material, loading, options: see :mod:`granular_ms.settings`.
         piv_field: the :class:`~granular_ms.providers.base.PIVField` giving μ, β per point.
     """
 
@@ -419,3 +355,9 @@ def summarise(solver: TriaxialSolver, wall_time: float) -> dict:
         "material": {**asdict(solver.material), "bulk_modulus": solver.material.bulk_modulus},
         "loading": asdict(solver.loading),
     }
+
+
+# The settings live in granular_ms.settings (no FE stack); they are re-exported here, where
+# plug-ins written before the move import them from.
+__all__ = ["CURVE_COLUMNS", "PLATENS", "ConvergenceError", "Loading", "Material", "SolverOptions",
+           "StepRecord", "TriaxialSolver", "summarise"]

@@ -306,7 +306,8 @@ def solve_continuum(up: Upscaled, cells: int, cfg: DemMultiscaleConfig, comm,
     ``fields.xdmf`` if ``cfg.write_xdmf``) into ``out_dir`` when given.
     """
     from granular_ms.continuum import meshes, output
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver, summarise
+    from granular_ms.continuum.triaxial import TriaxialSolver, summarise
+    from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.micro.history import cell_key
     from granular_ms.providers.cells_field import CellPIVField, GridMap
 

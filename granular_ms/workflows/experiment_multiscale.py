@@ -241,7 +241,8 @@ def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None
 def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder)."""
     from granular_ms.continuum import meshes, output
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver, summarise
+    from granular_ms.continuum.triaxial import TriaxialSolver, summarise
+    from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.dic import DicField
 
     t0 = time.perf_counter()
