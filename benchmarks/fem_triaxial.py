@@ -24,7 +24,7 @@ def inner(args) -> None:
     import numpy as np
     from mpi4py import MPI
 
-    from granular_ms.continuum import compat, drucker_prager, meshes
+    from granular_ms.continuum import compat, meshes
     from granular_ms.continuum.triaxial import TriaxialSolver
     from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.constant import ConstantField
@@ -34,9 +34,10 @@ def inner(args) -> None:
     solver = TriaxialSolver(tagged, Material(2.6e6, 0.3), Loading(100e3, 0.05, args.steps),
                             ConstantField(1.2, 0.2), SolverOptions(linear=args.linear))
 
-    # peer figure: one elastic assemble + solve (the work of a linear-elastic step)
-    K, G = solver.material.bulk_modulus, solver.material.shear_modulus
-    elastic = drucker_prager.return_map(solver.sigma, np.zeros_like(solver.sigma), 1e3, 0.0, K, G).tangent
+    # peer figure: one elastic assemble + solve (the work of a linear-elastic step); the law's
+    # tangent at the initial state with a cone too wide to reach (μ = 1000) is the elastic one
+    n = solver.points.n
+    _, elastic, _ = solver.law.update(solver.state, np.zeros((n, 6)), {"mu": np.full(n, 1e3), "beta": np.zeros(n)})
     solver.points.set_tangent(elastic)
     rhs, x = solver.b.duplicate(), solver.b.duplicate()
     rhs.set(1.0)

@@ -41,6 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granular_ms.continuum.law import MaterialLaw
+from granular_ms.providers.base import piv_problem
 from granular_ms.tensors import IDENTITY_MANDEL, deviator, deviator_stress, mean_stress, trace
 
 logger = logging.getLogger(__name__)
@@ -50,6 +52,9 @@ APEX_REGULARISATION = 1.0e-6
 
 #: Names accepted by ``return_map(..., tangent=...)``.
 TANGENTS = ("consistent", "continuum")
+
+#: Number of scalars of the compact tangent per point: a, b, c_nd, c_dn, d and n (6).
+TANGENT_SIZE = 11
 
 _SQRT6 = np.sqrt(6.0)
 _SQRT3_2 = np.sqrt(1.5)
@@ -103,6 +108,10 @@ class CompactTangent:
             + skew[:, None, None] * nd_skew
             + self.d[:, None, None] * np.outer(delta, delta)
         )
+
+    def packed(self) -> np.ndarray:
+        """The storage of :class:`DruckerPrager`: ``(n, 11)`` rows ``a, b, c_nd, c_dn, d, n0..n5``."""
+        return np.column_stack([self.a, self.b, self.c_nd, self.c_dn, self.d, self.n])
 
     def apply(self, deps: np.ndarray) -> np.ndarray:
         """``D : dε`` for strain increments ``deps`` of shape ``(n, 6)``; returns ``(n, 6)``, Pa.
@@ -338,12 +347,68 @@ def _check_parameters(mu, beta, K, G, c) -> None:
     bad("beta", ~(3.0 * G + K * mu * beta > 0.0), "3G + K mu beta > 0 (beta too contractive)")
 
 
+def compact_tangent_action(T, e):
+    """UFL ``D e`` for the packed compact tangent ``T`` = (a, b, c_nd, c_dn, d, n0..n5) and a
+    UFL Mandel strain ``e``: ``D = a I_dev + b n⊗n + c_nd n⊗δ + c_dn δ⊗n + d δ⊗δ``."""
+    import ufl
+
+    delta = ufl.as_vector([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    n = ufl.as_vector([T[5 + i] for i in range(6)])
+    tr = e[0] + e[1] + e[2]
+    ne = ufl.dot(n, e)
+    return T[0] * (e - tr / 3.0 * delta) + (T[1] * ne + T[2] * tr) * n + (T[3] * ne + T[4] * tr) * delta
+
+
+class DruckerPrager(MaterialLaw):
+    """The nonassociative Drucker–Prager law with frozen PIVs μ, β, as a material law.
+
+    Per point it reads ``mu`` and ``beta`` from the provider, keeps the plastic strain as its
+    state and stores the compact tangent (:class:`CompactTangent`, 11 scalars). ``bulk`` K and
+    ``shear`` G in Pa; ``tangent`` is ``"consistent"`` or ``"continuum"`` (:func:`return_map`).
+    The update does not change its arguments.
+    """
+
+    name = "drucker-prager"
+    state_variables = {"plastic_strain": (6,)}
+    tangent_shape = (TANGENT_SIZE,)
+    params = ("mu", "beta")
+    output_fields = ("mu", "beta")
+
+    def __init__(self, bulk: float, shear: float, tangent: str = "consistent"):
+        if tangent not in TANGENTS:
+            raise ValueError(f"unknown tangent {tangent!r}; expected one of {TANGENTS}")
+        self.bulk, self.shear, self.tangent = float(bulk), float(shear), tangent
+
+    @classmethod
+    def from_settings(cls, material, options) -> "DruckerPrager":
+        """The law of a :class:`~granular_ms.settings.Material` and
+        :class:`~granular_ms.settings.SolverOptions` (its ``tangent``)."""
+        return cls(material.bulk_modulus, material.shear_modulus, options.tangent)
+
+    def update(self, state, deps, params):
+        r = return_map(state["stress"], deps, params["mu"], params["beta"], self.bulk, self.shear,
+                       tangent=self.tangent)
+        return r.stress, r.tangent.packed(), {"plastic_strain": state["plastic_strain"] + r.plastic_strain_increment}
+
+    def tangent_action(self, tangent, strain):
+        return compact_tangent_action(tangent, strain)
+
+    def problem(self, params, label, stage):
+        return piv_problem(label, params["mu"], params["beta"], stage, self.shear, self.bulk)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "tangent": self.tangent}
+
+
 __all__ = [
     "APEX_REGULARISATION",
     "Branch",
     "CompactTangent",
+    "DruckerPrager",
     "ReturnMapResult",
     "TANGENTS",
+    "TANGENT_SIZE",
+    "compact_tangent_action",
     "elastic_stiffness",
     "elastic_trial",
     "limit_deviator_triaxial",

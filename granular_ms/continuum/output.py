@@ -58,9 +58,12 @@ def _keep_alive(obj) -> None:
 
 
 class FieldWriter:
-    """Time series of u, σ, ε_s, γ, μ, β in one XDMF file; use as a context manager.
+    """Time series of u, σ, ε_s, γ and the material law's output fields (μ, β for
+    Drucker–Prager) in one XDMF file; use as a context manager.
 
-    A failure of the HDF5 layer (e.g. a full disk) is raised as a
+    The per-point fields are the solver's :meth:`~granular_ms.continuum.triaxial.TriaxialSolver.point_fields`,
+    written as cell means (DG0): scalars as scalars, Mandel 6-vectors as 3 × 3 tensors, other
+    shapes as vectors. A failure of the HDF5 layer (e.g. a full disk) is raised as a
     :class:`~granular_ms.errors.ComputationError` naming the file.
     """
 
@@ -71,23 +74,32 @@ class FieldWriter:
             self.xdmf = dolfinx.io.XDMFFile(mesh.comm, self.path, "w")
             self.xdmf.write_mesh(mesh)
         self.u1 = dolfinx.fem.Function(compat.vector_space(mesh, 1), name="u")
-        scalar = compat.function_space(mesh, "DG", 0)
         self.sigma = dolfinx.fem.Function(compat.function_space(mesh, "DG", 0, (3, 3)), name="stress")
-        self.scalars = {name: dolfinx.fem.Function(scalar, name=name) for name in ("eps_s", "gamma", "mu", "beta")}
+        self.fields: dict[str, object] = {}  # made at the first write, from the solver's law
+
+    def _function(self, name: str, values: np.ndarray):
+        if name not in self.fields:
+            shape = values.shape[1:]
+            if shape == (6,):  # a Mandel vector: a symmetric tensor
+                shape = (3, 3)
+            self.fields[name] = dolfinx.fem.Function(compat.function_space(self.mesh, "DG", 0, shape), name=name)
+        return self.fields[name]
 
     def write(self, solver, step: int) -> None:
         pts = solver.points
         self.u1.interpolate(solver.u)
         self._set(self.sigma, pts.cell_means(tensors.from_mandel(solver.sigma).reshape(-1, 9)))
-        per_point = {"eps_s": tensors.deviatoric_strain(solver.eps), "gamma": solver.gamma,
-                     "mu": solver.mu, "beta": solver.beta}
-        for name, values in per_point.items():
-            self._set(self.scalars[name], pts.cell_means(values[:, None]))
+        for name, values in solver.point_fields().items():
+            values = np.asarray(values, dtype=float)
+            f = self._function(name, values)
+            if values.shape[1:] == (6,):
+                values = tensors.from_mandel(values).reshape(-1, 9)
+            self._set(f, pts.cell_means(values.reshape(len(values), -1)))
         t = float(step)
         with self._io("write"):
             self.xdmf.write_function(self.u1, t)
             self.xdmf.write_function(self.sigma, t)
-            for f in self.scalars.values():
+            for f in self.fields.values():
                 self.xdmf.write_function(f, t)
 
     def _set(self, f, cell_values):

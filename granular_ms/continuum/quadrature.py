@@ -3,7 +3,8 @@
 The material law works on flat arrays of all quadrature points of this rank's owned cells,
 ``(N, ...)`` with ``N = num_owned_cells × points_per_cell``, cell by cell. This module evaluates
 the strain of a displacement field at those points, and writes stresses and tangents into
-quadrature functions that the residual and Jacobian forms read.
+quadrature functions that the residual and Jacobian forms read. The tangent function holds as
+many scalars per point as the law declares (:attr:`~granular_ms.continuum.law.MaterialLaw.tangent_size`).
 """
 
 from __future__ import annotations
@@ -17,26 +18,11 @@ from granular_ms.continuum import compat
 
 SQRT2 = np.sqrt(2.0)
 
-#: Number of scalars of the compact tangent: a, b, c_nd, c_dn, d and the direction n (6).
-TANGENT_SIZE = 11
-
 
 def mandel_strain(u):
     """UFL Mandel 6-vector of the small strain sym ∇u."""
     e = ufl.sym(ufl.grad(u))
     return ufl.as_vector([e[0, 0], e[1, 1], e[2, 2], SQRT2 * e[1, 2], SQRT2 * e[0, 2], SQRT2 * e[0, 1]])
-
-
-def compact_tangent_action(T, e):
-    """UFL ``D e`` for the compact tangent ``T`` = (a, b, c_nd, c_dn, d, n0..n5) and Mandel ``e``.
-
-    ``D = a I_dev + b n⊗n + c_nd n⊗δ + c_dn δ⊗n + d δ⊗δ``, with ``D_ij = ∂σ_i/∂ε_j``.
-    """
-    delta = ufl.as_vector([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-    n = ufl.as_vector([T[5 + i] for i in range(6)])
-    tr = e[0] + e[1] + e[2]
-    ne = ufl.dot(n, e)
-    return T[0] * (e - tr / 3.0 * delta) + (T[1] * ne + T[2] * tr) * n + (T[3] * ne + T[4] * tr) * delta
 
 
 class MaterialPoints:
@@ -48,10 +34,11 @@ class MaterialPoints:
         cell_centres: centre of each point's cell ``(n, 3)``, m.
         volumes: integration weights ``w |det J|`` ``(n,)``, m³ (they sum to the rank's volume).
         stress: quadrature function holding σ (Mandel, Pa) that the residual form reads.
-        tangent: quadrature function holding the compact tangent that the Jacobian reads.
+        tangent: quadrature function holding ``tangent_size`` scalars per point that the
+            Jacobian reads (the layout is the law's).
     """
 
-    def __init__(self, mesh, degree: int):
+    def __init__(self, mesh, degree: int, tangent_size: int):
         self.mesh = mesh
         self.degree = degree
         self.dx = compat.quadrature_measure(mesh, degree)
@@ -70,8 +57,10 @@ class MaterialPoints:
         self.n = len(self.volumes)
 
         self.stress = dolfinx.fem.Function(compat.quadrature_space(mesh, degree, (6,)), name="stress")
-        self.tangent = dolfinx.fem.Function(compat.quadrature_space(mesh, degree, (TANGENT_SIZE,)), name="tangent")
+        self.tangent = dolfinx.fem.Function(compat.quadrature_space(mesh, degree, (int(tangent_size),)), name="tangent")
+        self.tangent_size = int(tangent_size)
         self._strain_exprs: dict[int, object] = {}
+        self._writers = {id(f): _PointWriter(f, self.cells) for f in (self.stress, self.tangent)}
 
     def _evaluate_once(self, ufl_expr) -> np.ndarray:
         return compat.evaluate(compat.expression(ufl_expr, self._ref_points), self.mesh, self.cells)
@@ -84,12 +73,12 @@ class MaterialPoints:
         return compat.evaluate(self._strain_exprs[key], self.mesh, self.cells).reshape(-1, 6)
 
     def set_stress(self, sigma: np.ndarray) -> None:
-        compat.set_quadrature_values(self.stress, sigma.reshape(len(self.cells), -1, 6), self.cells)
+        """Write σ ``(n, 6)`` into the stress function."""
+        self._writers[id(self.stress)].write(sigma)
 
-    def set_tangent(self, t) -> None:
-        """Write a :class:`~granular_ms.continuum.drucker_prager.CompactTangent`."""
-        packed = np.column_stack([t.a, t.b, t.c_nd, t.c_dn, t.d, t.n])
-        compat.set_quadrature_values(self.tangent, packed.reshape(len(self.cells), -1, TANGENT_SIZE), self.cells)
+    def set_tangent(self, tangent: np.ndarray) -> None:
+        """Write a tangent ``(n, tangent_size)`` (or ``(n, *tangent_shape)``) into the tangent function."""
+        self._writers[id(self.tangent)].write(tangent)
 
     def average(self, values: np.ndarray) -> np.ndarray:
         """Volume average over the whole mesh (all ranks) of per-point ``values`` ``(n, ...)``."""
@@ -116,3 +105,33 @@ class MaterialPoints:
         comm.Allreduce(lo_local, lo, op=MPI.MIN)
         comm.Allreduce(hi_local, hi, op=MPI.MAX)
         return np.array([lo, hi])
+
+
+class _PointWriter:
+    """Writes per-point rows ``(n, bs)`` of the owned cells into a quadrature function.
+
+    The positions in the function's array are worked out once. Where they are the array's
+    first ``n × bs`` entries in order (the usual numbering of a quadrature space), a write is
+    one contiguous copy; otherwise it is a scatter through the stored indices. Ghost values
+    are then filled by a forward scatter, as :func:`compat.set_quadrature_values` does.
+    """
+
+    def __init__(self, f, cells: np.ndarray):
+        V = f.function_space
+        self.f = f
+        self.bs = V.dofmap.index_map_bs
+        dofs = compat.cell_dofs(V)[cells]  # (num_cells, num_points)
+        index = ((self.bs * dofs)[..., None] + np.arange(self.bs)).reshape(-1)
+        self.size = index.size
+        self.index = None if np.array_equal(index, np.arange(index.size)) else index
+
+    def write(self, values: np.ndarray) -> None:
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if values.size != self.size:
+            raise ValueError(f"{self.f.name}: {values.size} values for {self.size} entries "
+                             f"({self.bs} per quadrature point)")
+        if self.index is None:
+            self.f.x.array[: self.size] = values
+        else:
+            self.f.x.array[self.index] = values
+        self.f.x.scatter_forward()

@@ -10,9 +10,14 @@ Boundary value problem (tension positive, z axial):
   bottom, which carries no reaction — or rough platens (u_x = u_y = 0 on both).
 
 At the start of every step the PIV field gives μ and β at every quadrature point from the
-committed state; they stay frozen during the step's Newton iterations, which use the consistent
-tangent of the closed-form return map. A step whose Newton iterations fail is cut in halves,
-down to ``max_cuts`` levels, and :class:`ConvergenceError` says so when that is not enough.
+committed state; they stay frozen during the step's Newton iterations, which use the tangent of
+the material law. A step whose Newton iterations fail is cut in halves, down to ``max_cuts``
+levels, and :class:`ConvergenceError` says so when that is not enough.
+
+The constitutive law is a :class:`~granular_ms.continuum.law.MaterialLaw` (by default
+:class:`~granular_ms.continuum.drucker_prager.DruckerPrager` with the closed-form return map):
+the solver sizes the quadrature storage and its state from the law's declaration and calls
+``law.update`` once per Newton iteration on all points; it never names a law's variables.
 """
 
 from __future__ import annotations
@@ -28,12 +33,13 @@ from petsc4py import PETSc
 
 import dolfinx
 from granular_ms import tensors
-from granular_ms.continuum import compat, drucker_prager, linear_solver
+from granular_ms.continuum import compat, linear_solver
+from granular_ms.continuum.drucker_prager import DruckerPrager
+from granular_ms.continuum.law import MaterialLaw, check_update
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
-from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
+from granular_ms.continuum.quadrature import MaterialPoints, mandel_strain
 from granular_ms.errors import ComputationError, GranularMSError
-from granular_ms.providers.base import (PIVField, PointQuery, ProviderError, answer_problem,
-                                       provider_label, renamed)
+from granular_ms.providers.base import PIV_NAMES, PIVField, PointQuery, ProviderError, provider_label, renamed
 from granular_ms.settings import PLATENS, Loading, Material, SolverOptions
 
 logger = logging.getLogger(__name__)
@@ -63,36 +69,42 @@ CURVE_COLUMNS = ("step", "eps_a", "eps_v", "eps_s", "p", "q", "reaction")
 
 
 class TriaxialSolver:
-    """Triaxial test of a Drucker–Prager sample with PIVs from ``field``.
+    """Triaxial test of a sample of a material law with PIVs from ``field``.
 
     Args:
         tagged: mesh with facet tags BOTTOM, TOP and LATERAL (see :mod:`granular_ms.continuum.meshes`).
         material, loading, options: see :mod:`granular_ms.settings`.
         piv_field: the :class:`~granular_ms.providers.base.PIVField` giving μ, β per point.
+        law: the :class:`~granular_ms.continuum.law.MaterialLaw`; default Drucker–Prager with
+            the moduli of ``material`` and the tangent of ``options``.
+
+    State: ``state`` holds the committed ``"stress"`` and ``"strain"`` (``(n, 6)`` Mandel) and
+    the law's variables; ``params`` the provider's μ, β of the current step; ``gamma`` the
+    accumulated deviatoric strain per point and ``global_gamma`` the sample's.
     """
 
     def __init__(self, tagged, material: Material, loading: Loading, piv_field: PIVField,
-                 options: SolverOptions = SolverOptions()):
+                 options: SolverOptions = SolverOptions(), law: MaterialLaw | None = None):
         self.mesh = mesh = tagged.mesh
         self.facet_tags = tagged.facet_tags
         self.material, self.loading, self.field, self.options = material, loading, piv_field, options
+        self.law = law if law is not None else DruckerPrager.from_settings(material, options)
         self.comm = mesh.comm
         cell = compat.cell_name(mesh)
         degree = options.displacement_degree or (2 if cell == "tetrahedron" else 1)
         self.degree = degree
         self.V = compat.vector_space(mesh, degree)
         # exact for the stiffness of undistorted elements; 2×2×2 Gauss points on hexahedra
-        self.points = MaterialPoints(mesh, max(2, 2 * (degree - 1)))
+        self.points = MaterialPoints(mesh, max(2, 2 * (degree - 1)), self.law.tangent_size)
         self.num_dofs = self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
 
         n = self.points.n
         sc = loading.confining
-        self.sigma = np.tile(-sc * tensors.IDENTITY_MANDEL, (n, 1))  # committed stress
-        self.eps = np.zeros((n, 6))  # committed total strain
-        self.eps_p = np.zeros((n, 6))  # committed plastic strain
+        self.state = {"stress": np.tile(-sc * tensors.IDENTITY_MANDEL, (n, 1)),  # committed stress
+                      "strain": np.zeros((n, 6)),  # committed total strain
+                      **self.law.initial_state(n)}
         self.gamma = np.zeros(n)  # accumulated deviatoric strain Σ Δε_s
-        self.mu = np.zeros(n)
-        self.beta = np.zeros(n)
+        self.params = {name: np.zeros(n) for name in PIV_NAMES}
         self.global_gamma = 0.0
         self._bounds = self.points.bounds()
         self.height = float(self._bounds[1, 2] - self._bounds[0, 2])
@@ -110,6 +122,34 @@ class TriaxialSolver:
         self.points.set_stress(self.sigma)
         self.records: list[StepRecord] = []
 
+    # ------------------------------------------------------------------ state
+    @property
+    def sigma(self) -> np.ndarray:
+        """Committed stress ``(n, 6)`` Mandel, Pa."""
+        return self.state["stress"]
+
+    @property
+    def eps(self) -> np.ndarray:
+        """Committed total strain ``(n, 6)`` Mandel."""
+        return self.state["strain"]
+
+    @property
+    def mu(self) -> np.ndarray:
+        """Friction μ of the current step per point (the provider's answer)."""
+        return self.params["mu"]
+
+    @property
+    def beta(self) -> np.ndarray:
+        """Dilatancy β of the current step per point (the provider's answer)."""
+        return self.params["beta"]
+
+    def point_fields(self) -> dict[str, np.ndarray]:
+        """Per-point quantities of the fields file: ε_s, γ, then the law's output fields."""
+        fields = {"eps_s": tensors.deviatoric_strain(self.eps), "gamma": self.gamma}
+        for name in self.law.output_fields:
+            fields[name] = self.params[name] if name in self.params else self.state[name]
+        return fields
+
     # ------------------------------------------------------------------ set-up
     def _build_forms(self):
         v, w = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
@@ -120,7 +160,7 @@ class TriaxialSolver:
         self.f_ext_form = -self.confining * ufl.dot(n, v) * ds(LATERAL)
         internal = ufl.dot(self.points.stress, mandel_strain(v)) * dx
         self.R = compat.form(internal - self.f_ext_form)
-        self.J = compat.form(ufl.dot(compact_tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
+        self.J = compat.form(ufl.dot(self.law.tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
 
     def _facets(self, tag):
         return self.facet_tags.find(tag)
@@ -191,54 +231,57 @@ class TriaxialSolver:
         return ref
 
     # ------------------------------------------------------------------ one Newton solve
-    def _newton(self, mu, beta):
-        """Newton iterations for the current platen position. Returns (ok, iterations, residuals, result, eps)."""
-        K, G = self.material.bulk_modulus, self.material.shear_modulus
+    def _update(self, eps):
+        """The law at every point for the strain ``eps``: (stress, tangent, new state)."""
+        stress, tangent, new_state = self.law.update(self.state, eps - self.eps, self.params)
+        check_update(self.law, self.points.n, stress, tangent, new_state)
+        return stress, tangent, new_state
+
+    def _newton(self):
+        """Newton iterations for the current platen position. Returns (ok, iterations, residuals, update)."""
         residuals = []
         u_vec = compat.petsc_vector(self.u)
         du_vec = compat.petsc_vector(self.du)
         tol = self.options.rtol * self.f_ref
         for it in range(self.options.max_iterations + 1):
             eps = self.points.strain(self.u)
-            result = drucker_prager.return_map(self.sigma, eps - self.eps, mu, beta, K, G,
-                                               tangent=self.options.tangent)
-            self.points.set_stress(result.stress)
-            self.points.set_tangent(result.tangent)
+            stress, tangent, new_state = self._update(eps)
+            self.points.set_stress(stress)
+            self.points.set_tangent(tangent)
             compat.assemble_vector_into(self.b, self.R)
             compat.apply_lifting(self.b, [self.J], [self.bcs], [u_vec], -1.0)
             self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             compat.set_bc(self.b, self.bcs, u_vec, -1.0)
             norm = self.b.norm()
             residuals.append(norm / self.f_ref)
+            done = (stress, eps, new_state)
             if it > 0 and norm <= tol:
-                return True, it, residuals, result, eps
+                return True, it, residuals, done
             if not np.isfinite(norm) or it == self.options.max_iterations:
-                return False, it, residuals, result, eps
+                return False, it, residuals, done
             compat.assemble_matrix_into(self.A, self.J, self.bcs)
             self.ksp.solve(self.b, du_vec)
             if self.ksp.getConvergedReason() < 0:
                 logger.debug("linear solver failed: reason %d", self.ksp.getConvergedReason())
-                return False, it, residuals, result, eps
+                return False, it, residuals, done
             self.du.x.scatter_forward()
             self.u.x.array[:] -= self.du.x.array
-        return False, it, residuals, result, eps  # pragma: no cover
+        return False, it, residuals, done  # pragma: no cover
 
-    def _commit(self, result, eps):
+    def _commit(self, stress, eps, new_state):
         deps = eps - self.eps
         self.gamma += tensors.deviatoric_strain(deps)
         self.global_gamma += float(tensors.deviatoric_strain(self.points.average(deps)))
-        self.sigma = result.stress.copy()
-        self.eps = eps.copy()
-        self.eps_p += result.plastic_strain_increment
+        self.state = {"stress": stress.copy(), "strain": eps.copy(), **new_state}
         self.u_committed = self.u.x.array.copy()
 
-    def _advance(self, uz_from, uz_to, mu, beta, depth, record: StepRecord):
+    def _advance(self, uz_from, uz_to, depth, record: StepRecord):
         self.top_uz.value = uz_to
-        ok, its, residuals, result, eps = self._newton(mu, beta)
+        ok, its, residuals, done = self._newton()
         record.newton_iterations += its
         record.residuals.append(residuals)
         if ok:
-            self._commit(result, eps)
+            self._commit(*done)
             return
         self.u.x.array[:] = self.u_committed
         if depth >= self.options.max_cuts:
@@ -250,8 +293,8 @@ class TriaxialSolver:
         record.cuts += 1
         logger.info("step %d: cutting the increment (level %d)", record.step, depth + 1)
         mid = 0.5 * (uz_from + uz_to)
-        self._advance(uz_from, mid, mu, beta, depth + 1, record)
-        self._advance(mid, uz_to, mu, beta, depth + 1, record)
+        self._advance(uz_from, mid, depth + 1, record)
+        self._advance(mid, uz_to, depth + 1, record)
 
     # ------------------------------------------------------------------ outputs of a state
     def reaction(self) -> float:
@@ -288,13 +331,13 @@ class TriaxialSolver:
         if mu.shape != (self.points.n,) or beta.shape != (self.points.n,):
             raise ValueError(f"PIV field {type(self.field).__name__} returned shapes {mu.shape}, {beta.shape}; "
                              f"expected ({self.points.n},) each")
+        params = dict(zip(PIV_NAMES, (mu, beta)))
         # checked on every rank, agreed on, so that a bad answer on one rank stops them all
-        problem = answer_problem(self.field, mu, beta, stage, self.material.shear_modulus,
-                                 self.material.bulk_modulus)
+        problem = self.law.problem(params, provider_label(self.field), stage)
         problem = next((p for p in self.comm.allgather(problem) if p), None)
         if problem:
             raise ProviderError(problem)
-        self.mu, self.beta = mu, beta
+        self.params = params
 
     # ------------------------------------------------------------------ the program
     def run(self, writer=None) -> list[StepRecord]:
@@ -312,7 +355,7 @@ class TriaxialSolver:
         for k in range(1, n_steps + 1):
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
-            self._advance(uz[k - 1], uz[k], self.mu, self.beta, 0, rec)
+            self._advance(uz[k - 1], uz[k], 0, rec)
             full = self.record(k)
             full.newton_iterations, full.cuts, full.residuals = rec.newton_iterations, rec.cuts, rec.residuals
             self.records.append(full)

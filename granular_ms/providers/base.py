@@ -18,6 +18,9 @@ from granular_ms.errors import InputError
 #: What drives the look-up: the accumulated deviatoric strain γ at each point, or the sample's.
 Drive = Literal["local", "global"]
 
+#: The names of the arrays a PIV field answers, in order.
+PIV_NAMES = ("mu", "beta")
+
 
 @dataclass(frozen=True)
 class PointQuery:
@@ -85,13 +88,20 @@ def provider_label(field: PIVField) -> str:
 
 def answer_problem(field: PIVField, mu: np.ndarray, beta: np.ndarray, stage: int,
                    shear: float | None = None, bulk: float | None = None) -> str | None:
-    """What is wrong with a field's answer ``(mu, beta)`` for load step ``stage``, or None.
+    """What is wrong with a field's answer ``(mu, beta)`` for load step ``stage``, or None
+    (:func:`piv_problem` with the field's :func:`provider_label`)."""
+    return piv_problem(provider_label(field), mu, beta, stage, shear, bulk)
+
+
+def piv_problem(label: str, mu: np.ndarray, beta: np.ndarray, stage: int,
+                shear: float | None = None, bulk: float | None = None) -> str | None:
+    """What is wrong with the answer ``(mu, beta)`` of the provider ``label`` for load step
+    ``stage``, or None.
 
     μ and β must be finite, 0 ≤ μ < 3 (the Drucker–Prager cone yields in triaxial compression
     at q_f = 3μσ_c/(3 − μ)), and, with the moduli ``shear`` G and ``bulk`` K (Pa) given,
     3G + Kμβ > 0 (the denominator of the cone return map).
     """
-    label = provider_label(field)
     n = len(mu)
     for name, values in (("mu", mu), ("beta", beta)):
         bad = ~np.isfinite(values)
