@@ -379,3 +379,38 @@ def test_bad_input_is_reported():
         return_map(sigma, zero, 1.0, -10.0, 8e7, 4e7)
     with pytest.raises(ValueError, match=r"beta as a scalar or of shape \(3,\)"):
         return_map(sigma, zero, 0.5, np.zeros(2), 8e7, 4e7)
+
+
+# ---------------------------------------------------------------------------- as a material law
+
+
+def test_the_law_is_the_return_map_with_its_declared_storage():
+    from granular_ms.continuum.drucker_prager import DruckerPrager
+    from granular_ms.continuum.law import check_update
+
+    rng = np.random.default_rng(7)
+    n, K, G = 40, 5e7, 3e7
+    mu, beta = rng.uniform(0.5, 1.2, n), rng.uniform(0.0, 0.4, n)
+    sigma = np.tile(-SIGMA_C * IDENTITY_MANDEL, (n, 1))
+    deps = rng.normal(scale=2e-3, size=(n, 6))
+    law = DruckerPrager(K, G, "consistent")
+    state = {"stress": sigma, "strain": np.zeros((n, 6)), **law.initial_state(n)}
+    assert set(state) == {"stress", "strain", "plastic_strain"} and state["plastic_strain"].shape == (n, 6)
+    before = {k: v.copy() for k, v in state.items()}
+    stress, tangent, new = law.update(state, deps, {"mu": mu, "beta": beta})
+    check_update(law, n, stress, tangent, new)
+    ref = return_map(sigma, deps, mu, beta, K, G)
+    assert np.array_equal(stress, ref.stress)
+    assert np.array_equal(new["plastic_strain"], ref.plastic_strain_increment)
+    assert tangent.shape == (n, law.tangent_size) == (n, 11)
+    t = ref.tangent
+    assert np.array_equal(tangent[:, :5], np.column_stack([t.a, t.b, t.c_nd, t.c_dn, t.d]))
+    assert np.array_equal(tangent[:, 5:], t.n)
+    assert all(np.array_equal(state[k], before[k]) for k in state)  # arguments unchanged
+    assert "3G + K mu beta > 0" in law.problem({"mu": mu, "beta": np.full(n, -10.0)}, "provider 'x'", 3)
+    assert "NaN mu" in law.problem({"mu": np.full(n, np.nan), "beta": beta}, "provider 'x'", 3)
+    assert law.problem({"mu": mu, "beta": beta}, "provider 'x'", 3) is None
+    with pytest.raises(ValueError, match="state variable 'plastic_strain' of shape"):
+        check_update(law, n, stress, tangent, {})
+    with pytest.raises(ValueError, match="tangent of shape"):
+        check_update(law, n, stress, tangent[:, :6], new)
