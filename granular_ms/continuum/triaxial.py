@@ -18,6 +18,9 @@ The constitutive law is a :class:`~granular_ms.continuum.law.MaterialLaw` (by de
 :class:`~granular_ms.continuum.drucker_prager.DruckerPrager` with the closed-form return map):
 the solver sizes the quadrature storage and its state from the law's declaration and calls
 ``law.update`` once per Newton iteration on all points; it never names a law's variables.
+The PIV field sees the accepted state in its :class:`~granular_ms.providers.base.PointQuery`
+and, if it has them, its ``commit()`` and ``rollback()`` are called when a step is accepted or
+cut (:class:`~granular_ms.providers.base.LiveField`).
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ from granular_ms.continuum.law import MaterialLaw, check_update
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 from granular_ms.continuum.quadrature import MaterialPoints, mandel_strain
 from granular_ms.errors import ComputationError, GranularMSError
-from granular_ms.providers.base import PIV_NAMES, PIVField, PointQuery, ProviderError, provider_label, renamed
+from granular_ms.providers.base import (PIV_NAMES, PIVField, PointQuery, ProviderError, give_comm,
+                                       notify, provider_label, renamed)
 from granular_ms.settings import PLATENS, Loading, Material, SolverOptions
 
 logger = logging.getLogger(__name__)
@@ -90,6 +94,7 @@ class TriaxialSolver:
         self.material, self.loading, self.field, self.options = material, loading, piv_field, options
         self.law = law if law is not None else DruckerPrager.from_settings(material, options)
         self.comm = mesh.comm
+        give_comm(piv_field, self.comm)
         cell = compat.cell_name(mesh)
         degree = options.displacement_degree or (2 if cell == "tetrahedron" else 1)
         self.degree = degree
@@ -104,6 +109,7 @@ class TriaxialSolver:
                       "strain": np.zeros((n, 6)),  # committed total strain
                       **self.law.initial_state(n)}
         self.gamma = np.zeros(n)  # accumulated deviatoric strain Σ Δε_s
+        self.increment = np.zeros((n, 6))  # strain increment of the last accepted step
         self.params = {name: np.zeros(n) for name in PIV_NAMES}
         self.global_gamma = 0.0
         self._bounds = self.points.bounds()
@@ -272,8 +278,10 @@ class TriaxialSolver:
         deps = eps - self.eps
         self.gamma += tensors.deviatoric_strain(deps)
         self.global_gamma += float(tensors.deviatoric_strain(self.points.average(deps)))
+        self.increment = deps
         self.state = {"stress": stress.copy(), "strain": eps.copy(), **new_state}
         self.u_committed = self.u.x.array.copy()
+        notify(self.field, "commit")
 
     def _advance(self, uz_from, uz_to, depth, record: StepRecord):
         self.top_uz.value = uz_to
@@ -284,6 +292,7 @@ class TriaxialSolver:
             self._commit(*done)
             return
         self.u.x.array[:] = self.u_committed
+        notify(self.field, "rollback")
         if depth >= self.options.max_cuts:
             raise ConvergenceError(
                 f"step {record.step}: Newton did not converge for the platen move {uz_from:.6e} -> {uz_to:.6e} m "
@@ -319,8 +328,10 @@ class TriaxialSolver:
                           float(tensors.deviator_stress(sig)), self.reaction())
 
     def query(self, stage: int) -> PointQuery:
+        """The accepted state at the start of load step ``stage`` (copies)."""
         return PointQuery(self.points.points, self.points.cell_centres, self.gamma.copy(),
-                          self.global_gamma, stage, self._bounds)
+                          self.global_gamma, stage, self._bounds, strain=self.eps.copy(),
+                          strain_increment=self.increment.copy(), stress=self.sigma.copy())
 
     def update_pivs(self, stage: int) -> None:
         try:

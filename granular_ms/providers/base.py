@@ -1,15 +1,22 @@
-"""The provider → continuum seam: one batched call on arrays.
+"""The provider → continuum seam: one batched call on arrays, and a few optional hooks.
 
 The continuum asks a :class:`PIVField` for the friction μ and dilatancy β at its quadrature
 points, once per load step (the values are then frozen within the step). Everything a provider
 knows — unit cells, shear-band masks, curves — stays behind this call; a provider never sees
 dolfinx, and the continuum never knows where the PIVs come from.
+
+A *live* provider (one whose answer depends on the path the continuum takes, e.g. grain cells
+driven by the continuum's strain) may also declare the optional parts of :class:`LiveField`:
+a ``comm`` attribute left at ``None``, which the solver sets to its communicator, and
+``commit()`` / ``rollback()``, which the solver calls when a step is accepted or cut. Offline
+providers (a plain callable, or a class with ``drive`` and ``__call__`` only) need none of it:
+:func:`give_comm` and :func:`notify` skip what a provider does not have.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -33,6 +40,15 @@ class PointQuery:
         global_gamma: accumulated deviatoric strain of the whole sample (volume average).
         stage: index of the load step about to be solved (1 for the first).
         bounds: bounding box of the whole FE domain ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``, m.
+        strain: accepted (committed) total strain ε at each point, ``(n, 6)`` Mandel, tension
+            positive; ``None`` when the query does not come from a solver.
+        strain_increment: the strain increment of the last accepted step at each point (the
+            accepted strain minus the strain at that step's start), ``(n, 6)`` Mandel; zero
+            before the first step, ``None`` when the query does not come from a solver.
+        stress: current (accepted) stress σ at each point, ``(n, 6)`` Mandel, Pa, tension
+            positive; ``None`` when the query does not come from a solver.
+
+    The arrays are the query's own copies: a provider may keep them.
     """
 
     points: np.ndarray
@@ -41,6 +57,9 @@ class PointQuery:
     global_gamma: float
     stage: int
     bounds: np.ndarray
+    strain: np.ndarray | None = None
+    strain_increment: np.ndarray | None = None
+    stress: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -52,6 +71,44 @@ class PIVField(Protocol):
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(mu, beta)``, each of shape ``(n,)``: μ ≥ 0, β > 0 dilative."""
         ...
+
+
+@runtime_checkable
+class LiveField(PIVField, Protocol):
+    """A PIV field that follows the solver's steps (all members optional for a provider)."""
+
+    #: The communicator of the solver's ranks; a provider declares it as ``None`` and the
+    #: solver sets it before the first query. Collective work of a provider uses it.
+    comm: Any
+
+    def commit(self) -> None:
+        """The step the last query was made for is accepted (called once per accepted
+        step or sub-step, after the solver committed its state)."""
+        ...
+
+    def rollback(self) -> None:
+        """The step the last query was made for failed and is cut (or given up); the solver
+        solves it again in halves with the same answer, then calls :meth:`commit` per half."""
+        ...
+
+
+def give_comm(field: Any, comm) -> None:
+    """Set ``field.comm`` to ``comm`` if the field declares a ``comm`` attribute that is None."""
+    if getattr(field, "comm", 0) is None:
+        try:
+            field.comm = comm
+        except (AttributeError, TypeError):  # a frozen dataclass: as the registry names it
+            try:
+                object.__setattr__(field, "comm", comm)
+            except (AttributeError, TypeError):  # read-only: the field keeps None
+                pass
+
+
+def notify(field: Any, event: str) -> None:
+    """Call ``field.commit()`` or ``field.rollback()`` (``event``) if the field has it."""
+    hook = getattr(field, event, None)
+    if callable(hook):
+        hook()
 
 
 def driving_gamma(field: PIVField, query: PointQuery) -> np.ndarray:
