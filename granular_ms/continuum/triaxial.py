@@ -21,6 +21,9 @@ the solver sizes the quadrature storage and its state from the law's declaration
 The PIV field sees the accepted state in its :class:`~granular_ms.providers.base.PointQuery`
 and, if it has them, its ``commit()`` and ``rollback()`` are called when a step is accepted or
 cut (:class:`~granular_ms.providers.base.LiveField`).
+
+A Newton iteration reassembles the Jacobian (and sets the preconditioner or the factorisation
+up again) only where the tangent changed since the last assembly.
 """
 
 from __future__ import annotations
@@ -123,6 +126,7 @@ class TriaxialSolver:
         self.A = compat.create_matrix(self.J)
         self.b = compat.create_vector(self.R)
         self.ksp, self.linear_solver_name = linear_solver.create(self.A, self.V, options.linear)
+        self._assembled = None  # (matrix state, tangent) of the last assembly of self.A
 
         self.f_ref = self._reference_force()
         self.points.set_stress(self.sigma)
@@ -243,6 +247,17 @@ class TriaxialSolver:
         check_update(self.law, self.points.n, stress, tangent, new_state)
         return stress, tangent, new_state
 
+    def _assemble_jacobian(self, tangent) -> None:
+        """Assemble the Jacobian, unless ``self.A`` still holds what was assembled from this
+        very tangent on every rank (then the matrix, and the preconditioner or factorisation
+        set up for it, are kept as they are: the solve is the same, bit for bit)."""
+        same = (self._assembled is not None and self.A.stateGet() == self._assembled[0]
+                and np.array_equal(tangent, self._assembled[1]))
+        if self.comm.allreduce(same, op=MPI.LAND):
+            return
+        compat.assemble_matrix_into(self.A, self.J, self.bcs)
+        self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
+
     def _newton(self):
         """Newton iterations for the current platen position. Returns (ok, iterations, residuals, update)."""
         residuals = []
@@ -265,7 +280,7 @@ class TriaxialSolver:
                 return True, it, residuals, done
             if not np.isfinite(norm) or it == self.options.max_iterations:
                 return False, it, residuals, done
-            compat.assemble_matrix_into(self.A, self.J, self.bcs)
+            self._assemble_jacobian(tangent)
             self.ksp.solve(self.b, du_vec)
             if self.ksp.getConvergedReason() < 0:
                 logger.debug("linear solver failed: reason %d", self.ksp.getConvergedReason())
