@@ -22,8 +22,10 @@ The PIV field sees the accepted state in its :class:`~granular_ms.providers.base
 and, if it has them, its ``commit()`` and ``rollback()`` are called when a step is accepted or
 cut (:class:`~granular_ms.providers.base.LiveField`).
 
-A Newton iteration reassembles the Jacobian (and sets the preconditioner or the factorisation
-up again) only where the tangent changed since the last assembly.
+A Newton iteration reassembles the Jacobian only where the tangent changed since the last
+assembly; the iterative linear solvers keep their preconditioner while the Jacobian changes
+little (:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
+residual is well below what the Newton test can see (:data:`LINEAR_FORCING`).
 """
 
 from __future__ import annotations
@@ -73,6 +75,14 @@ class StepRecord:
 
 
 CURVE_COLUMNS = ("step", "eps_a", "eps_v", "eps_s", "p", "q", "reaction")
+
+
+#: The iterative linear solve of a Newton iteration is asked for a relative reduction of
+#: LINEAR_FORCING × (Newton tolerance / the iteration's residual), at most 0.1 and never below
+#: the solver's own rtol: it stops about a hundred times below what the Newton test can see,
+#: instead of ten orders of magnitude below the iteration's residual (the Newton iterations
+#: are the same; the result moves by far less than the Newton tolerance).
+LINEAR_FORCING = 0.01
 
 
 class TriaxialSolver:
@@ -126,6 +136,7 @@ class TriaxialSolver:
         self.A = compat.create_matrix(self.J)
         self.b = compat.create_vector(self.R)
         self.ksp, self.linear_solver_name = linear_solver.create(self.A, self.V, options.linear)
+        self.linear = linear_solver.JacobianSolver(self.ksp, self.A, self.linear_solver_name)
         self._assembled = None  # (matrix state, tangent) of the last assembly of self.A
 
         self.f_ref = self._reference_force()
@@ -258,6 +269,11 @@ class TriaxialSolver:
         compat.assemble_matrix_into(self.A, self.J, self.bcs)
         self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
 
+    def _linear_rtol(self, norm: float) -> float:
+        """Relative tolerance of the linear solve for a residual of norm ``norm``: LINEAR_FORCING
+        × the Newton tolerance (the solver never goes tighter than its own rtol)."""
+        return min(0.1, LINEAR_FORCING * self.options.rtol * self.f_ref / norm) if norm > 0 else 0.1
+
     def _newton(self):
         """Newton iterations for the current platen position. Returns (ok, iterations, residuals, update)."""
         residuals = []
@@ -281,9 +297,9 @@ class TriaxialSolver:
             if not np.isfinite(norm) or it == self.options.max_iterations:
                 return False, it, residuals, done
             self._assemble_jacobian(tangent)
-            self.ksp.solve(self.b, du_vec)
-            if self.ksp.getConvergedReason() < 0:
-                logger.debug("linear solver failed: reason %d", self.ksp.getConvergedReason())
+            reason = self.linear.solve(self.b, du_vec, self._linear_rtol(norm))
+            if reason < 0:
+                logger.debug("linear solver failed: reason %d", reason)
                 return False, it, residuals, done
             self.du.x.scatter_forward()
             self.u.x.array[:] -= self.du.x.array
@@ -394,6 +410,7 @@ class TriaxialSolver:
         return self.records
 
     def close(self):
+        self.linear.destroy()
         self.ksp.destroy()
         self.A.destroy()
         self.b.destroy()
