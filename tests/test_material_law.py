@@ -5,7 +5,6 @@ elastic law must give q = 3G ε_s, p + σ_c = K ε_v and ε_v = (1 − 2ν) ε_a
 Newton iteration, however far the platen goes (no yield).
 """
 
-import numpy as np
 import pytest
 from mpi4py import MPI
 
