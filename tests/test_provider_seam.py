@@ -114,7 +114,7 @@ def test_offline_providers_run_unchanged():
             results.append([r.q for r in solver.run()])
         finally:
             solver.close()
-    assert results[0] == results[1]
+    assert results[0] == pytest.approx(results[1], rel=1e-12)  # (MUMPS on 2 ranks: not bitwise)
     assert results[0][-1] == pytest.approx(200e3, rel=5e-3)
 
 
