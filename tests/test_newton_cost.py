@@ -59,7 +59,7 @@ def test_gamg_keeps_its_preconditioner_within_a_step_and_needs_the_same_iteratio
     gamg, _, linear, rtol = run(SolverOptions(linear="gamg"))
     solves = sum(r.newton_iterations for r in gamg)
     assert linear.setups + linear.reuses == solves
-    assert linear.reuses > 0 and linear.setups > 1
+    assert linear.reuses > linear.setups >= 1
     assert rtol == pytest.approx(1e-10)  # the KSP keeps its own tolerance between solves
     assert [r.newton_iterations for r in gamg] == [r.newton_iterations for r in direct]
     for a, b in zip(direct[1:], gamg[1:]):
@@ -82,12 +82,19 @@ def test_a_kept_preconditioner_that_fails_is_set_up_again():
         A.mult(x, b)
         assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses) == (1, 0)
         assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses) == (1, 1)  # same matrix: kept
-        A.scale(3.0)  # a change far beyond PC_REUSE_CHANGE: a new set-up
-        assert lin.change() > linear_solver.PC_REUSE_CHANGE
-        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses) == (2, 1)
-        ksp.setTolerances(max_it=1)  # a kept preconditioner cannot reach 1e-10 in one iteration
+        A.scale(1.25)  # 20 % away: the kept preconditioner is tried, and serves (GMRES does not see a scale)
+        assert linear_solver.PC_REUSE_CHANGE < lin.change() < linear_solver.PC_TRIAL_CHANGE
+        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (1, 2, 0)
+        rate, lin.rate = lin.rate, 0.01  # a trial capped at 5 iterations cannot reach 1e-10
+        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (2, 2, 1)
+        assert lin.rate == pytest.approx(rate, rel=0.5)  # measured again on the new set-up
+        A.scale(3.0)  # far beyond PC_TRIAL_CHANGE: a new set-up straight away
+        assert lin.change() > linear_solver.PC_TRIAL_CHANGE
+        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (3, 2, 1)
+        lin.max_it = 1  # a kept preconditioner cannot reach 1e-10 in one iteration
         lin.solve(b, x)
-        assert (lin.setups, lin.reuses) == (3, 1)  # it was tried again with a new one
+        assert (lin.setups, lin.reuses, lin.failed_trials) == (4, 2, 2)  # tried again with a new one
+        assert ksp.getTolerances()[0] == pytest.approx(1e-10) and ksp.getTolerances()[3] == 1
         lin.destroy()
         ksp.destroy()
     finally:

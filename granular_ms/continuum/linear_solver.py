@@ -5,12 +5,15 @@ For the iterative solvers the rigid-body modes are attached as the near-nullspac
 what makes smoothed-aggregation multigrid work for elasticity.
 
 :class:`JacobianSolver` is the solve of one Newton iteration. With an iterative solver it
-keeps the preconditioner while the Jacobian stays within :data:`PC_REUSE_CHANGE` of the one it
-was set up for (setting multigrid up costs as much as solving), and it stops at the tolerance
-the Newton iteration asks for. A direct solver factorises every new Jacobian.
+keeps the preconditioner while the Jacobian stays close to the one it was set up for, or while
+a kept preconditioner still solves in about the iterations a new one took (setting multigrid up
+costs as much as solving), and it stops at the tolerance the Newton iteration asks for. A
+direct solver factorises every new Jacobian.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from petsc4py import PETSc
@@ -30,6 +33,14 @@ AUTO_DIRECT_LIMIT = 20_000
 #: set up for by at most this relative change (Frobenius norm); within a load step the
 #: Jacobians of the Newton iterations after the first plastic one differ by a few per cent.
 PC_REUSE_CHANGE = 0.1
+
+#: Up to this relative change, a kept preconditioner is tried first, with an iteration cap of
+#: PC_TRIAL_FACTOR × the iterations per digit of the solve right after its set-up; a trial
+#: that does not converge within the cap is solved again with a new set-up. (A preconditioner
+#: set up on a plastic Jacobian serves the elastic predictor of the next step as well as a new
+#: one, about 35 % away; one set up on an elastic Jacobian does not serve a plastic one.)
+PC_TRIAL_CHANGE = 0.5
+PC_TRIAL_FACTOR = 2.0
 
 
 def rigid_body_modes(V) -> PETSc.NullSpace:
@@ -101,20 +112,26 @@ class JacobianSolver:
 
     ``name`` is the solver :func:`create` chose. For an iterative solver, :meth:`solve` takes
     the relative tolerance of the iteration (the solver's own rtol when None, never tighter)
-    and reuses the preconditioner while ``A`` stays within :data:`PC_REUSE_CHANGE` of the
-    matrix it was set up for; a solve that fails with a kept preconditioner is repeated with a
-    new one. The KSP is left with its own tolerances and without the reuse flag after a solve.
-    ``setups`` and ``reuses`` count the preconditioner decisions.
+    and, with the relative change of ``A`` from the matrix of the last set-up,
+
+    - up to :data:`PC_REUSE_CHANGE`: keeps the preconditioner;
+    - up to :data:`PC_TRIAL_CHANGE`: tries the kept one within an iteration cap
+      (:data:`PC_TRIAL_FACTOR` × the set-up solve's iterations per digit × the digits asked);
+    - beyond, or when a solve with a kept one fails or hits the cap: sets up a new one.
+
+    The KSP is left with its own tolerances and without the reuse flag after a solve.
+    ``setups``, ``reuses`` and ``failed_trials`` count the decisions.
     """
 
     def __init__(self, ksp: PETSc.KSP, A: PETSc.Mat, name: str):
         self.ksp, self.A, self.name = ksp, A, name
         self.iterative = name != "mumps"
-        self.rtol = ksp.getTolerances()[0]
+        self.rtol, _, _, self.max_it = ksp.getTolerances()
+        self.rate = None  # iterations per digit of the solve right after the last set-up
         self._reference = None  # a copy of the matrix the preconditioner was set up for
         self._difference = None
         self._reference_norm = 0.0
-        self.setups = self.reuses = 0
+        self.setups = self.reuses = self.failed_trials = 0
 
     def change(self) -> float:
         """Relative change of ``A`` from the matrix of the last preconditioner set-up (inf if none)."""
@@ -134,36 +151,42 @@ class JacobianSolver:
             self.A.copy(self._reference, structure=same)
         self._reference_norm = self._reference.norm()
 
-    def _tolerance(self, rtol: float) -> None:
-        _, atol, dtol, max_it = self.ksp.getTolerances()
+    def _tolerances(self, rtol: float, max_it: int) -> None:
+        _, atol, dtol, _ = self.ksp.getTolerances()
         self.ksp.setTolerances(rtol=rtol, atol=atol, divtol=dtol, max_it=max_it)
+
+    def _solve(self, b, x, rtol: float, max_it: int, reuse: bool) -> int:
+        self._tolerances(rtol, max_it)
+        self.ksp.getPC().setReusePreconditioner(reuse)
+        self.ksp.solve(b, x)
+        return self.ksp.getConvergedReason()
 
     def solve(self, b: PETSc.Vec, x: PETSc.Vec, rtol: float | None = None) -> int:
         """Solve ``A x = b``; returns the KSP's converged reason (< 0: failed)."""
         if not self.iterative:
             self.ksp.solve(b, x)
             return self.ksp.getConvergedReason()
-        pc = self.ksp.getPC()
-        reuse = self.change() <= PC_REUSE_CHANGE
-        self._tolerance(self.rtol if rtol is None else max(self.rtol, rtol))
+        rtol = self.rtol if rtol is None else max(self.rtol, rtol)
+        digits = max(1.0, -math.log10(rtol))
+        change = self.change()
         try:
-            pc.setReusePreconditioner(reuse)
-            self.ksp.solve(b, x)
-            reason = self.ksp.getConvergedReason()
-            if reason < 0 and reuse:  # the kept preconditioner was not good enough: a new one
-                reuse = False
-                pc.setReusePreconditioner(False)
-                self.ksp.solve(b, x)
-                reason = self.ksp.getConvergedReason()
-        finally:
-            pc.setReusePreconditioner(False)
-            self._tolerance(self.rtol)
-        if reuse:
-            self.reuses += 1
-        else:
+            if change <= PC_TRIAL_CHANGE and self.rate is not None:
+                cap = self.max_it
+                if change > PC_REUSE_CHANGE:
+                    cap = min(cap, int(math.ceil(PC_TRIAL_FACTOR * self.rate * digits)) + 5)
+                reason = self._solve(b, x, rtol, cap, reuse=True)
+                if reason > 0:
+                    self.reuses += 1
+                    return reason
+                self.failed_trials += 1
+            reason = self._solve(b, x, rtol, self.max_it, reuse=False)
             self.setups += 1
+            self.rate = max(self.ksp.getIterationNumber(), 1) / digits
             self._remember()
-        return reason
+            return reason
+        finally:
+            self.ksp.getPC().setReusePreconditioner(False)
+            self._tolerances(self.rtol, self.max_it)
 
     def destroy(self) -> None:
         for m in (self._reference, self._difference):

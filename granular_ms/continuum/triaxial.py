@@ -23,8 +23,8 @@ and, if it has them, its ``commit()`` and ``rollback()`` are called when a step 
 cut (:class:`~granular_ms.providers.base.LiveField`).
 
 A Newton iteration reassembles the Jacobian only where the tangent changed since the last
-assembly; the iterative linear solvers keep their preconditioner while the Jacobian changes
-little (:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
+assembly; the iterative linear solvers keep their preconditioner while it still serves
+(:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
 residual is well below what the Newton test can see (:data:`LINEAR_FORCING`).
 """
 
