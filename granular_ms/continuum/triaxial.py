@@ -10,9 +10,22 @@ Boundary value problem (tension positive, z axial):
   bottom, which carries no reaction — or rough platens (u_x = u_y = 0 on both).
 
 At the start of every step the PIV field gives μ and β at every quadrature point from the
-committed state; they stay frozen during the step's Newton iterations, which use the consistent
-tangent of the closed-form return map. A step whose Newton iterations fail is cut in halves,
-down to ``max_cuts`` levels, and :class:`ConvergenceError` says so when that is not enough.
+committed state; they stay frozen during the step's Newton iterations, which use the tangent of
+the material law. A step whose Newton iterations fail is cut in halves, down to ``max_cuts``
+levels, and :class:`ConvergenceError` says so when that is not enough.
+
+The constitutive law is a :class:`~granular_ms.continuum.law.MaterialLaw` (by default
+:class:`~granular_ms.continuum.drucker_prager.DruckerPrager` with the closed-form return map):
+the solver sizes the quadrature storage and its state from the law's declaration and calls
+``law.update`` once per Newton iteration on all points; it never names a law's variables.
+The PIV field sees the accepted state in its :class:`~granular_ms.providers.base.PointQuery`
+and, if it has them, its ``commit()`` and ``rollback()`` are called when a step is accepted or
+cut (:class:`~granular_ms.providers.base.LiveField`).
+
+A Newton iteration reassembles the Jacobian only where the tangent changed since the last
+assembly; the iterative linear solvers keep their preconditioner while it still serves
+(:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
+residual is well below what the Newton test can see (:data:`LINEAR_FORCING`).
 """
 
 from __future__ import annotations
@@ -27,84 +40,22 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
-from granular_ms import config_keys, tensors
-from granular_ms.continuum import compat, drucker_prager, linear_solver
+from granular_ms import tensors
+from granular_ms.continuum import compat, linear_solver
+from granular_ms.continuum.drucker_prager import DruckerPrager
+from granular_ms.continuum.law import MaterialLaw, check_update
 from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
-from granular_ms.continuum.quadrature import MaterialPoints, compact_tangent_action, mandel_strain
-from granular_ms.errors import ComputationError, GranularMSError, InputError
-from granular_ms.providers.base import (PIVField, PointQuery, ProviderError, answer_problem,
-                                       provider_label, renamed)
-from granular_ms.validation import check_fields
+from granular_ms.continuum.quadrature import MaterialPoints, mandel_strain
+from granular_ms.errors import ComputationError, GranularMSError
+from granular_ms.providers.base import (PIV_NAMES, PIVField, PointQuery, ProviderError, give_comm,
+                                       notify, provider_label, renamed)
+from granular_ms.settings import PLATENS, Loading, Material, SolverOptions
 
 logger = logging.getLogger(__name__)
-
-PLATENS = ("frictionless", "rough")
 
 
 class ConvergenceError(ComputationError):
     """Newton failed even after the allowed number of step cuts."""
-
-
-@dataclass(frozen=True)
-class Material:
-    """Isotropic elasticity: shear modulus ``G`` (Pa) and Poisson's ratio ``nu``."""
-
-    shear_modulus: float
-    poisson: float = 0.3
-
-    def __post_init__(self):
-        check_fields(self, config_keys.MATERIAL, "material")
-
-    @property
-    def bulk_modulus(self) -> float:
-        """K = 2G(1 + ν) / (3(1 − 2ν)), Pa."""
-        return 2 * self.shear_modulus * (1 + self.poisson) / (3 * (1 - 2 * self.poisson))
-
-
-@dataclass(frozen=True)
-class Loading:
-    """Triaxial loading. Magnitudes are positive: ``confining`` σ_c in Pa, ``axial_strain`` ε_a.
-
-    The ``steps`` load steps are equal unless ``schedule`` gives the axial strain (magnitude) at
-    the end of each step: ``steps`` increasing values ending at ``axial_strain`` (e.g. to land on
-    the recorded stages of an experiment).
-    """
-
-    confining: float
-    axial_strain: float
-    steps: int
-    platens: str = "frictionless"
-    schedule: tuple | None = None
-
-    def __post_init__(self):
-        check_fields(self, config_keys.LOADING, "loading")
-        if self.schedule is not None:
-            sched = tuple(float(v) for v in self.schedule)
-            object.__setattr__(self, "schedule", sched)
-            if len(sched) != self.steps or not np.isclose(sched[-1], self.axial_strain, rtol=1e-12, atol=0.0):
-                raise InputError(f"[loading] schedule must hold {self.steps} increasing axial strains > 0 "
-                                 f"ending at axial_strain = {self.axial_strain!r}, found {list(sched)}")
-
-    def axial_strains(self) -> np.ndarray:
-        """Axial strain magnitude at the start and the end of every step ``(steps + 1,)``."""
-        if self.schedule is not None:
-            return np.concatenate([[0.0], self.schedule])
-        return self.axial_strain * np.arange(self.steps + 1) / self.steps
-
-
-@dataclass(frozen=True)
-class SolverOptions:
-    """Newton and linear-solver settings (the ``[solver]`` table)."""
-
-    linear: str = "mumps"
-    tangent: str = "consistent"
-    rtol: float = 1e-9
-    max_iterations: int = 25
-    max_cuts: int = 6
-    displacement_degree: int | None = None  # default: 1 on hexahedra, 2 on tetrahedra
-
-    def __post_init__(self):
-        check_fields(self, config_keys.SOLVER, "solver")
 
 
 @dataclass
@@ -126,37 +77,53 @@ class StepRecord:
 CURVE_COLUMNS = ("step", "eps_a", "eps_v", "eps_s", "p", "q", "reaction")
 
 
+#: The iterative linear solve of a Newton iteration is asked for a relative reduction of
+#: LINEAR_FORCING × (Newton tolerance / the iteration's residual), at most 0.1 and never below
+#: the solver's own rtol: it stops about a hundred times below what the Newton test can see,
+#: instead of ten orders of magnitude below the iteration's residual (the Newton iterations
+#: are the same; the result moves by far less than the Newton tolerance).
+LINEAR_FORCING = 0.01
+
+
 class TriaxialSolver:
-    """Triaxial test of a Drucker–Prager sample with PIVs from ``field``.
+    """Triaxial test of a sample of a material law with PIVs from ``field``.
 
     Args:
         tagged: mesh with facet tags BOTTOM, TOP and LATERAL (see :mod:`granular_ms.continuum.meshes`).
-        material, loading, options: see the dataclasses of this module.
+        material, loading, options: see :mod:`granular_ms.settings`.
         piv_field: the :class:`~granular_ms.providers.base.PIVField` giving μ, β per point.
+        law: the :class:`~granular_ms.continuum.law.MaterialLaw`; default Drucker–Prager with
+            the moduli of ``material`` and the tangent of ``options``.
+
+    State: ``state`` holds the committed ``"stress"`` and ``"strain"`` (``(n, 6)`` Mandel) and
+    the law's variables; ``params`` the provider's μ, β of the current step; ``gamma`` the
+    accumulated deviatoric strain per point and ``global_gamma`` the sample's.
     """
 
     def __init__(self, tagged, material: Material, loading: Loading, piv_field: PIVField,
-                 options: SolverOptions = SolverOptions()):
+                 options: SolverOptions = SolverOptions(), law: MaterialLaw | None = None):
         self.mesh = mesh = tagged.mesh
         self.facet_tags = tagged.facet_tags
         self.material, self.loading, self.field, self.options = material, loading, piv_field, options
+        self.law = law if law is not None else DruckerPrager.from_settings(material, options)
         self.comm = mesh.comm
+        give_comm(piv_field, self.comm)
         cell = compat.cell_name(mesh)
         degree = options.displacement_degree or (2 if cell == "tetrahedron" else 1)
         self.degree = degree
         self.V = compat.vector_space(mesh, degree)
         # exact for the stiffness of undistorted elements; 2×2×2 Gauss points on hexahedra
-        self.points = MaterialPoints(mesh, max(2, 2 * (degree - 1)))
+        self.points = MaterialPoints(mesh, max(2, 2 * (degree - 1)), self.law.tangent_size)
         self.num_dofs = self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
 
         n = self.points.n
         sc = loading.confining
-        self.sigma = np.tile(-sc * tensors.IDENTITY_MANDEL, (n, 1))  # committed stress
-        self.eps = np.zeros((n, 6))  # committed total strain
-        self.eps_p = np.zeros((n, 6))  # committed plastic strain
+        self.state = {"stress": np.tile(-sc * tensors.IDENTITY_MANDEL, (n, 1)),  # committed stress
+                      "strain": np.zeros((n, 6)),  # committed total strain
+                      **self.law.initial_state(n)}
         self.gamma = np.zeros(n)  # accumulated deviatoric strain Σ Δε_s
-        self.mu = np.zeros(n)
-        self.beta = np.zeros(n)
+        self.increment = np.zeros((n, 6))  # strain increment of the last accepted step
+        self.params = {name: np.zeros(n) for name in PIV_NAMES}
         self.global_gamma = 0.0
         self._bounds = self.points.bounds()
         self.height = float(self._bounds[1, 2] - self._bounds[0, 2])
@@ -169,10 +136,40 @@ class TriaxialSolver:
         self.A = compat.create_matrix(self.J)
         self.b = compat.create_vector(self.R)
         self.ksp, self.linear_solver_name = linear_solver.create(self.A, self.V, options.linear)
+        self.linear = linear_solver.JacobianSolver(self.ksp, self.A, self.linear_solver_name)
+        self._assembled = None  # (matrix state, tangent) of the last assembly of self.A
 
         self.f_ref = self._reference_force()
         self.points.set_stress(self.sigma)
         self.records: list[StepRecord] = []
+
+    # ------------------------------------------------------------------ state
+    @property
+    def sigma(self) -> np.ndarray:
+        """Committed stress ``(n, 6)`` Mandel, Pa."""
+        return self.state["stress"]
+
+    @property
+    def eps(self) -> np.ndarray:
+        """Committed total strain ``(n, 6)`` Mandel."""
+        return self.state["strain"]
+
+    @property
+    def mu(self) -> np.ndarray:
+        """Friction μ of the current step per point (the provider's answer)."""
+        return self.params["mu"]
+
+    @property
+    def beta(self) -> np.ndarray:
+        """Dilatancy β of the current step per point (the provider's answer)."""
+        return self.params["beta"]
+
+    def point_fields(self) -> dict[str, np.ndarray]:
+        """Per-point quantities of the fields file: ε_s, γ, then the law's output fields."""
+        fields = {"eps_s": tensors.deviatoric_strain(self.eps), "gamma": self.gamma}
+        for name in self.law.output_fields:
+            fields[name] = self.params[name] if name in self.params else self.state[name]
+        return fields
 
     # ------------------------------------------------------------------ set-up
     def _build_forms(self):
@@ -184,7 +181,7 @@ class TriaxialSolver:
         self.f_ext_form = -self.confining * ufl.dot(n, v) * ds(LATERAL)
         internal = ufl.dot(self.points.stress, mandel_strain(v)) * dx
         self.R = compat.form(internal - self.f_ext_form)
-        self.J = compat.form(ufl.dot(compact_tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
+        self.J = compat.form(ufl.dot(self.law.tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
 
     def _facets(self, tag):
         return self.facet_tags.find(tag)
@@ -255,56 +252,78 @@ class TriaxialSolver:
         return ref
 
     # ------------------------------------------------------------------ one Newton solve
-    def _newton(self, mu, beta):
-        """Newton iterations for the current platen position. Returns (ok, iterations, residuals, result, eps)."""
-        K, G = self.material.bulk_modulus, self.material.shear_modulus
+    def _update(self, eps):
+        """The law at every point for the strain ``eps``: (stress, tangent, new state)."""
+        stress, tangent, new_state = self.law.update(self.state, eps - self.eps, self.params)
+        check_update(self.law, self.points.n, stress, tangent, new_state)
+        return stress, tangent, new_state
+
+    def _assemble_jacobian(self, tangent) -> None:
+        """Assemble the Jacobian, unless ``self.A`` still holds what was assembled from this
+        very tangent on every rank (then the matrix, and the preconditioner or factorisation
+        set up for it, are kept as they are: the solve is the same, bit for bit)."""
+        same = (self._assembled is not None and self.A.stateGet() == self._assembled[0]
+                and np.array_equal(tangent, self._assembled[1]))
+        if self.comm.allreduce(same, op=MPI.LAND):
+            return
+        compat.assemble_matrix_into(self.A, self.J, self.bcs)
+        self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
+
+    def _linear_rtol(self, norm: float) -> float:
+        """Relative tolerance of the linear solve for a residual of norm ``norm``: LINEAR_FORCING
+        × the Newton tolerance (the solver never goes tighter than its own rtol)."""
+        return min(0.1, LINEAR_FORCING * self.options.rtol * self.f_ref / norm) if norm > 0 else 0.1
+
+    def _newton(self):
+        """Newton iterations for the current platen position. Returns (ok, iterations, residuals, update)."""
         residuals = []
         u_vec = compat.petsc_vector(self.u)
         du_vec = compat.petsc_vector(self.du)
         tol = self.options.rtol * self.f_ref
         for it in range(self.options.max_iterations + 1):
             eps = self.points.strain(self.u)
-            result = drucker_prager.return_map(self.sigma, eps - self.eps, mu, beta, K, G,
-                                               tangent=self.options.tangent)
-            self.points.set_stress(result.stress)
-            self.points.set_tangent(result.tangent)
+            stress, tangent, new_state = self._update(eps)
+            self.points.set_stress(stress)
+            self.points.set_tangent(tangent)
             compat.assemble_vector_into(self.b, self.R)
             compat.apply_lifting(self.b, [self.J], [self.bcs], [u_vec], -1.0)
             self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             compat.set_bc(self.b, self.bcs, u_vec, -1.0)
             norm = self.b.norm()
             residuals.append(norm / self.f_ref)
+            done = (stress, eps, new_state)
             if it > 0 and norm <= tol:
-                return True, it, residuals, result, eps
+                return True, it, residuals, done
             if not np.isfinite(norm) or it == self.options.max_iterations:
-                return False, it, residuals, result, eps
-            compat.assemble_matrix_into(self.A, self.J, self.bcs)
-            self.ksp.solve(self.b, du_vec)
-            if self.ksp.getConvergedReason() < 0:
-                logger.debug("linear solver failed: reason %d", self.ksp.getConvergedReason())
-                return False, it, residuals, result, eps
+                return False, it, residuals, done
+            self._assemble_jacobian(tangent)
+            reason = self.linear.solve(self.b, du_vec, self._linear_rtol(norm))
+            if reason < 0:
+                logger.debug("linear solver failed: reason %d", reason)
+                return False, it, residuals, done
             self.du.x.scatter_forward()
             self.u.x.array[:] -= self.du.x.array
-        return False, it, residuals, result, eps  # pragma: no cover
+        return False, it, residuals, done  # pragma: no cover
 
-    def _commit(self, result, eps):
+    def _commit(self, stress, eps, new_state):
         deps = eps - self.eps
         self.gamma += tensors.deviatoric_strain(deps)
         self.global_gamma += float(tensors.deviatoric_strain(self.points.average(deps)))
-        self.sigma = result.stress.copy()
-        self.eps = eps.copy()
-        self.eps_p += result.plastic_strain_increment
+        self.increment = deps
+        self.state = {"stress": stress.copy(), "strain": eps.copy(), **new_state}
         self.u_committed = self.u.x.array.copy()
+        notify(self.field, "commit")
 
-    def _advance(self, uz_from, uz_to, mu, beta, depth, record: StepRecord):
+    def _advance(self, uz_from, uz_to, depth, record: StepRecord):
         self.top_uz.value = uz_to
-        ok, its, residuals, result, eps = self._newton(mu, beta)
+        ok, its, residuals, done = self._newton()
         record.newton_iterations += its
         record.residuals.append(residuals)
         if ok:
-            self._commit(result, eps)
+            self._commit(*done)
             return
         self.u.x.array[:] = self.u_committed
+        notify(self.field, "rollback")
         if depth >= self.options.max_cuts:
             raise ConvergenceError(
                 f"step {record.step}: Newton did not converge for the platen move {uz_from:.6e} -> {uz_to:.6e} m "
@@ -314,8 +333,8 @@ class TriaxialSolver:
         record.cuts += 1
         logger.info("step %d: cutting the increment (level %d)", record.step, depth + 1)
         mid = 0.5 * (uz_from + uz_to)
-        self._advance(uz_from, mid, mu, beta, depth + 1, record)
-        self._advance(mid, uz_to, mu, beta, depth + 1, record)
+        self._advance(uz_from, mid, depth + 1, record)
+        self._advance(mid, uz_to, depth + 1, record)
 
     # ------------------------------------------------------------------ outputs of a state
     def reaction(self) -> float:
@@ -340,8 +359,10 @@ class TriaxialSolver:
                           float(tensors.deviator_stress(sig)), self.reaction())
 
     def query(self, stage: int) -> PointQuery:
+        """The accepted state at the start of load step ``stage`` (copies)."""
         return PointQuery(self.points.points, self.points.cell_centres, self.gamma.copy(),
-                          self.global_gamma, stage, self._bounds)
+                          self.global_gamma, stage, self._bounds, strain=self.eps.copy(),
+                          strain_increment=self.increment.copy(), stress=self.sigma.copy())
 
     def update_pivs(self, stage: int) -> None:
         try:
@@ -352,13 +373,13 @@ class TriaxialSolver:
         if mu.shape != (self.points.n,) or beta.shape != (self.points.n,):
             raise ValueError(f"PIV field {type(self.field).__name__} returned shapes {mu.shape}, {beta.shape}; "
                              f"expected ({self.points.n},) each")
+        params = dict(zip(PIV_NAMES, (mu, beta)))
         # checked on every rank, agreed on, so that a bad answer on one rank stops them all
-        problem = answer_problem(self.field, mu, beta, stage, self.material.shear_modulus,
-                                 self.material.bulk_modulus)
+        problem = self.law.problem(params, provider_label(self.field), stage)
         problem = next((p for p in self.comm.allgather(problem) if p), None)
         if problem:
             raise ProviderError(problem)
-        self.mu, self.beta = mu, beta
+        self.params = params
 
     # ------------------------------------------------------------------ the program
     def run(self, writer=None) -> list[StepRecord]:
@@ -376,7 +397,7 @@ class TriaxialSolver:
         for k in range(1, n_steps + 1):
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
-            self._advance(uz[k - 1], uz[k], self.mu, self.beta, 0, rec)
+            self._advance(uz[k - 1], uz[k], 0, rec)
             full = self.record(k)
             full.newton_iterations, full.cuts, full.residuals = rec.newton_iterations, rec.cuts, rec.residuals
             self.records.append(full)
@@ -389,6 +410,7 @@ class TriaxialSolver:
         return self.records
 
     def close(self):
+        self.linear.destroy()
         self.ksp.destroy()
         self.A.destroy()
         self.b.destroy()
@@ -419,3 +441,9 @@ def summarise(solver: TriaxialSolver, wall_time: float) -> dict:
         "material": {**asdict(solver.material), "bulk_modulus": solver.material.bulk_modulus},
         "loading": asdict(solver.loading),
     }
+
+
+# The settings live in granular_ms.settings (no FE stack); they are re-exported here, where
+# plug-ins written before the move import them from.
+__all__ = ["CURVE_COLUMNS", "PLATENS", "ConvergenceError", "Loading", "Material", "SolverOptions",
+           "StepRecord", "TriaxialSolver", "summarise"]

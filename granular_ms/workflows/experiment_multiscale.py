@@ -282,8 +282,8 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
     """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder)."""
     from granular_ms.config import RunConfig
     from granular_ms.continuum import meshes
-    from granular_ms.continuum.triaxial import Loading, Material, SolverOptions
     from granular_ms.multiscale import run_continuum
+    from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.dic import DicField
 
     field = DicField.from_analysis(a, predict=True)
