@@ -25,7 +25,9 @@ REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
 #: What the reduced case gives on the default set and on the second family
 #: (tests/dic_family_b.py), checked by tests/test_demo_experiment_multiscale.py.
 PINNED = {
-    "default": {"relative_l2_q": 0.0392208, "peak_q_multiscale": 455426.3,
+    # the relative L2 of q differs by 8e-3 relative between Debian 12 (dolfinx 0.5, gmsh 4.8)
+    # and Debian 13 (0.9, gmsh 4.13), measured; the others agree within the tests' tolerances
+    "default": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
                 "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
     "family_b": {"relative_l2_q": 0.1064946, "peak_q_multiscale": 703410.8,
                  "final_q_multiscale": 703410.8, "band_overlap": 0.1237, "mean_eps_s_model": 0.13674},

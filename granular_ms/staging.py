@@ -208,6 +208,9 @@ class Stage:
         partial = partial_path(out)
         if partial.exists():
             shutil.rmtree(partial, ignore_errors=True)
+        # again at the end: a rank of an interrupted run that mpirun had not yet reaped when
+        # this run started may be gone now
+        _remove_dead_stagings(out)
 
 
 def _describe(exc: OSError) -> str:

@@ -84,6 +84,8 @@ def _pinned(demo, name, summary):
            "mean_eps_s_model": band["mean_eps_s_model"]}
     # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by up to ~6e-4 (final q), more for the L2 below
     for key, value in demo.PINNED[name].items():
+        if isinstance(value, dict):  # measured apart on Debian 12 and 13
+            value = value["0.9" if dolfinx.__version__.startswith("0.9") else "0.5"]
         # the overlap counts elements: one element more or less moves it by ~0.005
         # the relative L2 of q, a difference of curves, moves most: 2.7e-3 relative between
         # the two releases (0.073532 on Debian 12, 0.073337 on Debian 13)
