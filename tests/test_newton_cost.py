@@ -82,18 +82,28 @@ def test_a_kept_preconditioner_that_fails_is_set_up_again():
         A.mult(x, b)
         assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses) == (1, 0)
         assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses) == (1, 1)  # same matrix: kept
-        A.scale(1.25)  # 20 % away: the kept preconditioner is tried, and serves (GMRES does not see a scale)
+        A.scale(1.25)  # 20 % away: the kept preconditioner is tried first
         assert linear_solver.PC_REUSE_CHANGE < lin.change() < linear_solver.PC_TRIAL_CHANGE
-        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (1, 2, 0)
+        assert lin.solve(b, x) > 0
+        # it serves (Debian 12's PETSc, GMRES does not see a scale) or, when the trial needs
+        # more than its iteration budget (seen with Debian 13's on 2 ranks), it is set up again
+        assert (lin.setups, lin.reuses, lin.failed_trials) in ((1, 2, 0), (2, 1, 1))
+        s0, r0, f0 = lin.setups, lin.reuses, lin.failed_trials
+        # the same matrix again: 20 % from the set-up one, or the set-up one itself
         rate, lin.rate = lin.rate, 0.01  # a trial capped at 5 iterations cannot reach 1e-10
-        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (2, 2, 1)
-        assert lin.rate == pytest.approx(rate, rel=0.5)  # measured again on the new set-up
+        lin.solve(b, x)
+        if (s0, f0) == (1, 0):  # a trial that fails: set up again
+            assert (lin.setups, lin.reuses, lin.failed_trials) == (s0 + 1, r0, f0 + 1)
+            assert lin.rate == pytest.approx(rate, rel=0.5)  # measured again on the new set-up
+        else:  # the set-up matrix itself: kept without a trial
+            assert (lin.setups, lin.reuses, lin.failed_trials) == (s0, r0 + 1, f0)
+        s0, r0, f0 = lin.setups, lin.reuses, lin.failed_trials
         A.scale(3.0)  # far beyond PC_TRIAL_CHANGE: a new set-up straight away
         assert lin.change() > linear_solver.PC_TRIAL_CHANGE
-        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (3, 2, 1)
+        assert lin.solve(b, x) > 0 and (lin.setups, lin.reuses, lin.failed_trials) == (s0 + 1, r0, f0)
         lin.max_it = 1  # a kept preconditioner cannot reach 1e-10 in one iteration
         lin.solve(b, x)
-        assert (lin.setups, lin.reuses, lin.failed_trials) == (4, 2, 2)  # tried again with a new one
+        assert (lin.setups, lin.reuses, lin.failed_trials) == (s0 + 2, r0, f0 + 1)  # tried again with a new one
         assert ksp.getTolerances()[0] == pytest.approx(1e-10) and ksp.getTolerances()[3] == 1
         lin.destroy()
         ksp.destroy()
