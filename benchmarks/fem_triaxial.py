@@ -5,7 +5,8 @@
 For each rank count it runs (under mpirun) the constant-PIV triaxial of a hexahedral cylinder
 (11 mm × 22 mm) and reports dofs, Newton iterations per step, wall time per Newton iteration
 (strain evaluation, return map, residual and Jacobian assembly, factorisation and solve), and
-the time of one elastic assemble + solve of the same mesh as the peer figure, with their ratio.
+the time of one elastic assemble + solve of the same mesh as the peer figure, with their ratio,
+and the Krylov iterations per Newton iteration against those of the elastic solve.
 Prints a table and writes ``fem_triaxial.json``.
 """
 
@@ -50,6 +51,7 @@ def inner(args) -> None:
         comm.Barrier()
         times.append(time.perf_counter() - t)
     elastic_time = min(times)
+    elastic_krylov = solver.ksp.getIterationNumber()
 
     comm.Barrier()
     t = time.perf_counter()
@@ -65,6 +67,7 @@ def inner(args) -> None:
             "newton_iterations_per_step": its, "newton_iterations": sum(its),
             "run_time_s": run_time, "time_per_newton_iteration_s": per_iteration,
             "elastic_assemble_solve_s": elastic_time,
+            "elastic_krylov_iterations": elastic_krylov, "krylov_iterations": solver.linear.iterations, "preconditioner_setups": solver.linear.setups,
             "ratio_newton_iteration_to_elastic_solve": per_iteration / elastic_time,
             "linear_solver": solver.linear_solver_name, "peak_q": max(r.q for r in records),
             "dolfinx": compat.DOLFINX_VERSION,
@@ -93,11 +96,12 @@ def main() -> None:
         if done.returncode != 0:
             sys.exit(f"benchmark on {n} ranks failed:\n{done.stderr[-3000:]}")
         results.append(json.loads([line for line in done.stdout.splitlines() if line.startswith("{")][-1]))
-    print(f"{'ranks':>5} {'dofs':>8} {'its/step (max)':>15} {'s/Newton it':>12} {'s/elastic solve':>16} {'ratio':>6} {'run s':>7}")
+    print(f"{'ranks':>5} {'dofs':>8} {'its/step (max)':>15} {'s/Newton it':>12} {'s/elastic solve':>16} {'ratio':>6} {'run s':>7} {'Krylov/it':>9} {'elastic':>7}")
     for r in results:
         print(f"{r['ranks']:>5} {r['dofs']:>8} {max(r['newton_iterations_per_step']):>15} "
               f"{r['time_per_newton_iteration_s']:>12.4f} {r['elastic_assemble_solve_s']:>16.4f} "
-              f"{r['ratio_newton_iteration_to_elastic_solve']:>6.2f} {r['run_time_s']:>7.2f}")
+              f"{r['ratio_newton_iteration_to_elastic_solve']:>6.2f} {r['run_time_s']:>7.2f} "
+              f"{r['krylov_iterations'] / r['newton_iterations']:>9.1f} {r['elastic_krylov_iterations']:>7}")
     report = {"runs": results}
     by = {r["ranks"]: r for r in results}
     if 1 in by and 2 in by:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from granular_ms.continuum import compat, linear_solver, meshes
+from granular_ms.continuum import compat, linear_solver, meshes, triaxial
 from granular_ms.continuum.triaxial import TriaxialSolver
 from granular_ms.providers.constant import ConstantField
 from granular_ms.settings import Loading, Material, SolverOptions
@@ -54,14 +54,23 @@ def test_an_unchanged_jacobian_is_kept_and_the_run_is_the_same():
             assert a.newton_iterations == b.newton_iterations
 
 
-def test_gamg_keeps_its_preconditioner_within_a_step_and_needs_the_same_iterations():
+def test_gamg_keeps_its_preconditioner_within_a_step_and_stops_at_the_tolerance_newton_needs(monkeypatch):
     direct, _, _, _ = run()
     gamg, _, linear, rtol = run(SolverOptions(linear="gamg"))
     solves = sum(r.newton_iterations for r in gamg)
     assert linear.setups + linear.reuses == solves
     assert linear.reuses > linear.setups >= 1
     assert rtol == pytest.approx(1e-10)  # the KSP keeps its own tolerance between solves
-    assert [r.newton_iterations for r in gamg] == [r.newton_iterations for r in direct]
+    # the elastic steps converge in their one iteration; a plastic step needs at most one
+    # iteration more than with exact solves (the first plastic step, whose exact Newton
+    # converges faster than quadratically), and the Krylov iterations are fewer than with
+    # every solve taken to the Newton tolerance
+    assert all(0 <= g.newton_iterations - d.newton_iterations <= 1 for d, g in zip(direct, gamg))
+    assert all(d.newton_iterations == g.newton_iterations == 1 for d, g in zip(direct[1:6], gamg[1:6]))
+    monkeypatch.setattr(triaxial, "QUADRATIC_FORCING", 0.0)
+    tight, _, tight_linear, _ = run(SolverOptions(linear="gamg"))
+    assert [r.newton_iterations for r in tight] == [r.newton_iterations for r in direct]
+    assert linear.iterations < 0.85 * tight_linear.iterations
     for a, b in zip(direct[1:], gamg[1:]):
         assert b.q == pytest.approx(a.q, rel=1e-8) and b.eps_v == pytest.approx(a.eps_v, rel=1e-6, abs=1e-12)
         assert b.residuals[-1][-1] <= 1e-9

@@ -120,7 +120,8 @@ class JacobianSolver:
     - beyond, or when a solve with a kept one fails or hits the cap: sets up a new one.
 
     The KSP is left with its own tolerances and without the reuse flag after a solve.
-    ``setups``, ``reuses`` and ``failed_trials`` count the decisions.
+    ``setups``, ``reuses`` and ``failed_trials`` count the decisions, ``iterations`` the
+    Krylov iterations of every solve (failed trials included).
     """
 
     def __init__(self, ksp: PETSc.KSP, A: PETSc.Mat, name: str):
@@ -131,7 +132,7 @@ class JacobianSolver:
         self._reference = None  # a copy of the matrix the preconditioner was set up for
         self._difference = None
         self._reference_norm = 0.0
-        self.setups = self.reuses = self.failed_trials = 0
+        self.setups = self.reuses = self.failed_trials = self.iterations = 0
 
     def change(self) -> float:
         """Relative change of ``A`` from the matrix of the last preconditioner set-up (inf if none)."""
@@ -159,6 +160,7 @@ class JacobianSolver:
         self._tolerances(rtol, max_it)
         self.ksp.getPC().setReusePreconditioner(reuse)
         self.ksp.solve(b, x)
+        self.iterations += self.ksp.getIterationNumber()
         return self.ksp.getConvergedReason()
 
     def solve(self, b: PETSc.Vec, x: PETSc.Vec, rtol: float | None = None) -> int:

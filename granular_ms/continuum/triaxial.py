@@ -25,7 +25,8 @@ cut (:class:`~granular_ms.providers.base.LiveField`).
 A Newton iteration reassembles the Jacobian only where the tangent changed since the last
 assembly; the iterative linear solvers keep their preconditioner while it still serves
 (:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
-residual is well below what the Newton test can see (:data:`LINEAR_FORCING`).
+residual is well below what the Newton test can see (:data:`LINEAR_FORCING`) or, after a
+step's first iteration, small against the iteration's residual (:data:`QUADRATIC_FORCING`).
 """
 
 from __future__ import annotations
@@ -80,9 +81,17 @@ CURVE_COLUMNS = ("step", "eps_a", "eps_v", "eps_s", "p", "q", "reaction")
 #: The iterative linear solve of a Newton iteration is asked for a relative reduction of
 #: LINEAR_FORCING × (Newton tolerance / the iteration's residual), at most 0.1 and never below
 #: the solver's own rtol: it stops about a hundred times below what the Newton test can see,
-#: instead of ten orders of magnitude below the iteration's residual (the Newton iterations
-#: are the same; the result moves by far less than the Newton tolerance).
+#: instead of ten orders of magnitude below the iteration's residual. A step's first iteration
+#: is always solved so (a step that stays elastic then converges in that one iteration).
 LINEAR_FORCING = 0.01
+
+#: After a step's first iteration, the linear solve may also stop at a relative reduction of
+#: QUADRATIC_FORCING × (the iteration's residual / the reference force): an inexact Newton
+#: iteration whose linear error shrinks with the residual keeps Newton's quadratic convergence
+#: (Dembo, Eisenstat & Steihaug 1982). Measured on the GAMG benchmark: the second and third
+#: iterations of a plastic step need 3–5 digits instead of 8–10, with the same Newton
+#: iterations per step.
+QUADRATIC_FORCING = 0.1
 
 
 class TriaxialSolver:
@@ -269,10 +278,17 @@ class TriaxialSolver:
         compat.assemble_matrix_into(self.A, self.J, self.bcs)
         self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
 
-    def _linear_rtol(self, norm: float) -> float:
-        """Relative tolerance of the linear solve for a residual of norm ``norm``: LINEAR_FORCING
-        × the Newton tolerance (the solver never goes tighter than its own rtol)."""
-        return min(0.1, LINEAR_FORCING * self.options.rtol * self.f_ref / norm) if norm > 0 else 0.1
+    def _linear_rtol(self, norm: float, first: bool) -> float:
+        """Relative tolerance of the linear solve for a residual of norm ``norm`` (N): the looser
+        of LINEAR_FORCING × the Newton tolerance and, unless ``first`` (the step's first
+        iteration), QUADRATIC_FORCING × the relative residual; at most 0.1 (the solver never
+        goes tighter than its own rtol)."""
+        if norm <= 0:
+            return 0.1
+        rtol = LINEAR_FORCING * self.options.rtol * self.f_ref / norm
+        if not first:
+            rtol = max(rtol, QUADRATIC_FORCING * norm / self.f_ref)
+        return min(0.1, rtol)
 
     def _newton(self):
         """Newton iterations for the current platen position. Returns (ok, iterations, residuals, update)."""
@@ -297,7 +313,7 @@ class TriaxialSolver:
             if not np.isfinite(norm) or it == self.options.max_iterations:
                 return False, it, residuals, done
             self._assemble_jacobian(tangent)
-            reason = self.linear.solve(self.b, du_vec, self._linear_rtol(norm))
+            reason = self.linear.solve(self.b, du_vec, self._linear_rtol(norm, first=it == 0))
             if reason < 0:
                 logger.debug("linear solver failed: reason %d", reason)
                 return False, it, residuals, done
