@@ -29,7 +29,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from granular_ms import interrupts
-from granular_ms.errors import ComputationError, InputError
+from granular_ms.errors import ComputationError, GranularMSError, InputError
 from granular_ms.workflows import parallel
 
 log = logging.getLogger(__name__)
@@ -224,6 +224,15 @@ def _exit_code(exc: BaseException) -> int:
     return int(getattr(exc, "exit_code", 1))
 
 
+def _name_out(exc: BaseException, path: str, out) -> None:
+    """A message naming a file in the staging directory names it in ``out`` instead (the
+    staging directory is gone once the error is reported), and says that a previous result
+    there is kept."""
+    if isinstance(exc, GranularMSError) and exc.args and isinstance(exc.args[0], str) and path in exc.args[0]:
+        kept = "; the previous result is kept" if os.path.isdir(out) else ""
+        exc.args = (exc.args[0].replace(path, os.fspath(out)) + kept, *exc.args[1:])
+
+
 def _mark(exc: BaseException, agreement) -> None:
     """Tell the command line that the ranks have already agreed on this failure."""
     try:
@@ -273,6 +282,7 @@ def staged(out: str | os.PathLike, *, comm=None, option: str = "--out",
             raise ComputationError(f"{option} {out}: {_describe(exc)}; the previous result, if "
                                    "any, is kept") from exc
     except BaseException as exc:
+        _name_out(exc, path, out)
         agreement = None
         # interrupted, rank 0 clears up before it waits for the others: mpirun kills the ranks
         # 0.5 s after it is interrupted (Open MPI 5), and a peer may be held in compiled code

@@ -526,7 +526,10 @@ def test_triaxial_full_disk_leaves_the_previous_result(work, small_disk, ranks):
     before = tree_digest(small_disk / "good")
     _config(work, "long.toml", size=0.002, steps=40, axial_strain=0.03)  # outgrows the disk
     res = run_cli(["triaxial", "long.toml", "--out", small_disk / "good"], cwd=work, ranks=ranks)
-    assert_clean_error(res, 1, str(small_disk))
+    # named as the user gave it, with the reason; HDF5's own error stack is not printed
+    line = assert_clean_error(res, 1, f"{small_disk / 'good'}/fields.xdmf", "no space left on device",
+                              "previous result is kept")
+    assert ".staging-" not in line and "HDF5-DIAG" not in res.stderr
     assert_unchanged(small_disk / "good", before)
     assert_no_leftovers(small_disk / "good")
 

@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import ctypes
 import json
+import logging
+import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +54,52 @@ def _jsonable(x):
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
+def _loaded_hdf5() -> str | None:
+    """Path of the HDF5 library this process has loaded (the one dolfinx links), if any."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                path = line.split()[-1]
+                if re.fullmatch(r"libhdf5(_openmpi|_mpich)?\.so(\.\d+)*", os.path.basename(path)):
+                    return path
+    except OSError:  # not Linux: the stack stays on
+        pass
+    return None
+
+
+_hdf5_quiet = False
+
+
+def quiet_hdf5_errors() -> None:
+    """Stop HDF5 from printing its error stack to stderr (``H5Eset_auto2``), unless logging is
+    at DEBUG level (``-v``). A failed write is reported once, as a ComputationError naming the
+    file; under MPI the stacks of every rank, written piecemeal, would otherwise bury that line
+    and could split it."""
+    global _hdf5_quiet
+    if _hdf5_quiet or logging.getLogger("granular_ms").isEnabledFor(logging.DEBUG):
+        return
+    path = _loaded_hdf5()
+    if path is None:
+        return
+    try:
+        set_auto = ctypes.CDLL(path).H5Eset_auto2
+    except (OSError, AttributeError):
+        return
+    set_auto.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]  # hid_t is 64-bit
+    set_auto.restype = ctypes.c_int
+    set_auto(0, None, None)  # H5E_DEFAULT: the library's default error stack
+    _hdf5_quiet = True
+
+
+def _full(path: str) -> bool:
+    """True if the file system holding ``path`` has (almost) no space left for its user."""
+    try:
+        st = os.statvfs(os.path.dirname(os.path.abspath(path)))
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 64 * 1024
+
+
 def _keep_alive(obj) -> None:
     """Never destroy ``obj`` (one more reference that is never released)."""
     import ctypes
@@ -68,6 +118,7 @@ class FieldWriter:
     """
 
     def __init__(self, path: str | Path, mesh):
+        quiet_hdf5_errors()
         self.mesh = mesh
         self.path = str(path)
         with self._io("create"):
@@ -110,7 +161,11 @@ class FieldWriter:
         try:
             yield
         except RuntimeError as exc:  # dolfinx reports HDF5 failures as RuntimeError
-            raise ComputationError(f"{self.path}: cannot {what} the XDMF/HDF5 file: {exc}") from exc
+            raise ComputationError(f"{self.path}: cannot {what} the XDMF/HDF5 file: {exc}{self._reason()}") from exc
+
+    def _reason(self) -> str:
+        # HDF5's message says only that a write failed; the likeliest cause, said plainly
+        return " (no space left on device)" if _full(self.path) else ""
 
     def close(self):
         try:
@@ -119,7 +174,7 @@ class FieldWriter:
             # dolfinx closes the file again when the object is destroyed and cannot report a
             # failure there (the process aborts): keep the broken file object alive instead
             _keep_alive(self.xdmf)
-            raise ComputationError(f"{self.path}: cannot close the XDMF/HDF5 file: {exc}") from exc
+            raise ComputationError(f"{self.path}: cannot close the XDMF/HDF5 file: {exc}{self._reason()}") from exc
 
     def __enter__(self):
         return self
