@@ -25,8 +25,11 @@ T = TypeVar("T")
 
 #: Seconds between two polls of a waiting rank.
 POLL = 0.05
-#: Seconds a failing rank waits for the others to report before the job is ended.
-FAILURE_WAIT = 3.0
+#: Seconds a failing rank waits for the others to report before the job is ended. Ranks that
+#: fail together arrive within moments of each other, but on a loaded machine (more ranks than
+#: cores) a rank can be descheduled for seconds; with 3 s an agreement was once missed, the job
+#: aborted and its message lost.
+FAILURE_WAIT = 10.0
 
 
 class RootError(GranularMSError, RuntimeError):
