@@ -69,6 +69,9 @@ def test_commits_and_rollbacks_follow_the_accepted_and_cut_steps():
     steps = " ".join(e[0] for e in field.events).split("query")[1:]
     assert [s.split().count("commit") for s in steps] == [1 + r.cuts for r in records[1:]]
     assert [s.split().count("rollback") for s in steps] == [r.cuts for r in records[1:]]
+    # a query's increment is the whole step since the previous query, cut or not
+    for before, after in zip(field.queries, field.queries[1:]):
+        assert np.allclose(after.strain - before.strain, after.strain_increment, rtol=0, atol=1e-15)
 
 
 def test_a_query_carries_the_accepted_strain_its_increment_and_the_stress():

@@ -131,7 +131,7 @@ class TriaxialSolver:
                       "strain": np.zeros((n, 6)),  # committed total strain
                       **self.law.initial_state(n)}
         self.gamma = np.zeros(n)  # accumulated deviatoric strain Σ Δε_s
-        self.increment = np.zeros((n, 6))  # strain increment of the last accepted step
+        self.queried_strain = np.zeros((n, 6))  # accepted strain at the last PIV query
         self.params = {name: np.zeros(n) for name in PIV_NAMES}
         self.global_gamma = 0.0
         self._bounds = self.points.bounds()
@@ -325,7 +325,6 @@ class TriaxialSolver:
         deps = eps - self.eps
         self.gamma += tensors.deviatoric_strain(deps)
         self.global_gamma += float(tensors.deviatoric_strain(self.points.average(deps)))
-        self.increment = deps
         self.state = {"stress": stress.copy(), "strain": eps.copy(), **new_state}
         self.u_committed = self.u.x.array.copy()
         notify(self.field, "commit")
@@ -375,10 +374,14 @@ class TriaxialSolver:
                           float(tensors.deviator_stress(sig)), self.reaction())
 
     def query(self, stage: int) -> PointQuery:
-        """The accepted state at the start of load step ``stage`` (copies)."""
+        """The accepted state at the start of load step ``stage`` (copies); its strain increment
+        is the accepted strain minus that of the previous query (a whole step, cut or not)."""
+        strain = self.eps.copy()
+        increment = strain - self.queried_strain
+        self.queried_strain = strain.copy()
         return PointQuery(self.points.points, self.points.cell_centres, self.gamma.copy(),
-                          self.global_gamma, stage, self._bounds, strain=self.eps.copy(),
-                          strain_increment=self.increment.copy(), stress=self.sigma.copy())
+                          self.global_gamma, stage, self._bounds, strain=strain,
+                          strain_increment=increment, stress=self.sigma.copy())
 
     def update_pivs(self, stage: int) -> None:
         try:

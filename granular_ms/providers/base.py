@@ -42,9 +42,10 @@ class PointQuery:
         bounds: bounding box of the whole FE domain ``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``, m.
         strain: accepted (committed) total strain ε at each point, ``(n, 6)`` Mandel, tension
             positive; ``None`` when the query does not come from a solver.
-        strain_increment: the strain increment of the last accepted step at each point (the
-            accepted strain minus the strain at that step's start), ``(n, 6)`` Mandel; zero
-            before the first step, ``None`` when the query does not come from a solver.
+        strain_increment: the accepted strain minus the accepted strain of the previous query
+            at each point, ``(n, 6)`` Mandel: the whole last step, also when it was cut into
+            sub-steps; zero before the first step and for a repeated query of the same state,
+            ``None`` when the query does not come from a solver.
         stress: current (accepted) stress σ at each point, ``(n, 6)`` Mandel, Pa, tension
             positive; ``None`` when the query does not come from a solver.
 
