@@ -1,0 +1,78 @@
+"""A live provider: grain cells in the hot elements, another PIV field everywhere else.
+
+At each query the hot elements' cells are driven by the element's mean strain increment since
+the previous query (its deviatoric part; the cell's mean stress is servo-held at the element's
+mean stress) and answer μ, β for the element's points; the other points, and a hot element
+whose cell has not answered yet, get the ``fallback`` field's values. The cells are driven only
+by accepted steps, so a cut step leaves them as they are: :meth:`LiveCellField.rollback` has
+nothing to undo.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from granular_ms import tensors
+from granular_ms.errors import InputError
+from granular_ms.providers.base import PIVField, PointQuery, give_comm, notify
+from granular_ms.semiconcurrent import elements
+from granular_ms.semiconcurrent.cell import GrainCell
+from granular_ms.semiconcurrent.farm import Farm
+from granular_ms.semiconcurrent.hot import HotElements
+
+
+class LiveCellField:
+    """μ, β from live grain cells (see the module docstring).
+
+    Args:
+        make_cell: ``make_cell(element_id)`` -> :class:`~granular_ms.semiconcurrent.cell.GrainCell`.
+        fallback: the PIV field of the points without an answering cell.
+        hot: which elements own a cell (default: all).
+        max_halvings: how often a cell that does not reach equilibrium is retried in halves.
+    """
+
+    drive = "local"
+    comm = None
+
+    def __init__(self, make_cell: Callable[[int], GrainCell], fallback: PIVField,
+                 hot: HotElements | None = None, max_halvings: int = 3):
+        self.make_cell, self.fallback = make_cell, fallback
+        self.hot = hot if hot is not None else HotElements()
+        self.max_halvings = max_halvings
+        self.farm: Farm | None = None
+        self.hot_ids: np.ndarray = np.zeros(0, dtype=np.int64)  # this rank's hot elements
+        self.commits = 0
+
+    def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
+        if query.strain_increment is None or query.stress is None:
+            raise InputError("provider 'live cells': needs the strain increment and stress of a "
+                             "solver's query")
+        if self.farm is None:
+            give_comm(self.fallback, self.comm)
+            self.farm = Farm(self.make_cell, self.comm, self.max_halvings)
+        mu, beta = (np.array(a, dtype=float) for a in self.fallback(query))
+        el = elements.group(query.cell_centres, query.bounds, self.comm)
+        hot = self.hot.select(el.ids, el.centres, el.mean(query.gamma))
+        increment = tensors.deviator(el.mean(query.strain_increment))
+        p = tensors.mean_stress(el.mean(query.stress))
+        self.hot_ids = el.ids[hot]
+        requests = {int(el.ids[k]): (increment[k], float(p[k])) for k in np.flatnonzero(hot)}
+        answers = self.farm.drive(requests)
+        element_of = {int(i): k for k, i in enumerate(el.ids)}
+        answered = np.zeros(len(el.ids), dtype=bool)
+        mu_e, beta_e = np.zeros(len(el.ids)), np.zeros(len(el.ids))
+        for i, (m, b) in answers.items():
+            k = element_of[i]
+            answered[k], mu_e[k], beta_e[k] = True, m, b
+        at = answered[el.of_point]
+        mu[at], beta[at] = el.spread(mu_e)[at], el.spread(beta_e)[at]
+        return mu, beta
+
+    def commit(self) -> None:
+        self.commits += 1
+        notify(self.fallback, "commit")
+
+    def rollback(self) -> None:
+        notify(self.fallback, "rollback")
