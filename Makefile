@@ -1,6 +1,6 @@
 # granular-ms: the two commands of the README, and a few helpers.
 #   make demo   set up if needed, then run the main job
-#   make test   set up if needed, then the serial suite, then the MPI tests on 2 ranks
+#   make test   set up if needed, then ruff, then the serial suite, then the MPI tests on 2 ranks
 
 VENV    := .venv
 PY      := $(VENV)/bin/python
@@ -18,7 +18,7 @@ export MPLBACKEND := Agg
 export OMPI_MCA_rmaps_base_oversubscribe := 1
 export PRTE_MCA_rmaps_default_mapping_policy := :oversubscribe
 
-.PHONY: setup demo test test-serial test-mpi bench clean
+.PHONY: setup demo lint test test-serial test-mpi bench clean
 
 setup: $(VENV)/.installed
 
@@ -36,7 +36,12 @@ demo: setup
 	@echo "         results/dem_multiscale/fig7_pivs_cells_8.png, results/experiment_multiscale/fig1[0-3]_*.png;"
 	@echo "numbers: results/*/summary.json"
 
+# ruff as configured in pyproject.toml; any finding fails the build before the tests run.
+lint: setup
+	$(VENV)/bin/ruff check .
+
 test: setup
+	$(MAKE) --no-print-directory lint
 	$(MAKE) --no-print-directory test-serial
 	$(MAKE) --no-print-directory test-mpi
 
@@ -50,4 +55,4 @@ bench: setup
 	$(PY) benchmarks/fem_triaxial.py
 
 clean:
-	rm -rf $(VENV) .cache .pytest_cache *.egg-info results
+	rm -rf $(VENV) .cache .pytest_cache .ruff_cache *.egg-info results

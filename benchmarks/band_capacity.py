@@ -91,7 +91,8 @@ def main(argv=None) -> list[dict]:
         results.append(r)
         if comm.rank == 0:
             print(f"[{k}/{len(cases)}] band mu {r['mu_band']:.3f} beta {r['beta_band']:.3f}, outside mu "
-                  f"{r['mu_outside']:.3f} beta {r['beta_outside']:.3f}: q at the end {r['q_last_steps'][-1] / 1e3:.1f} kPa, "
+                  f"{r['mu_outside']:.3f} beta {r['beta_outside']:.3f}: "
+                  f"q at the end {r['q_last_steps'][-1] / 1e3:.1f} kPa, "
                   f"slab {r['slab'] / 1e3:.1f} kPa (beta 0: {r['slab_beta_0'] / 1e3:.1f}), homogeneous "
                   f"{r['homogeneous'] / 1e3:.1f} kPa ({r['wall_time_s']:.0f} s)", flush=True)
     if comm.rank == 0:

@@ -226,7 +226,10 @@ def main(argv=None) -> int:
     cols = lig["columns"]
     th = lig["thermo"]
     vol = float(np.prod(snap.lengths))
-    lig_sig = lambda row: row[[cols.index(f"sig[{k}]") for k in (1, 2, 3)]] / vol  # noqa: E731
+
+    def lig_sig(row):
+        return row[[cols.index(f"sig[{k}]") for k in (1, 2, 3)]] / vol
+
     eng = own["engine"]
     report["packing"] = {"n_particles": n, "solid_fraction": float(
         np.sum(4 / 3 * np.pi * snap.radii**3) / vol), "box": snap.box.tolist(),

@@ -93,7 +93,8 @@ def main() -> None:
         if done.returncode != 0:
             sys.exit(f"benchmark on {n} ranks failed:\n{done.stderr[-3000:]}")
         results.append(json.loads([line for line in done.stdout.splitlines() if line.startswith("{")][-1]))
-    print(f"{'ranks':>5} {'dofs':>8} {'its/step (max)':>15} {'s/Newton it':>12} {'s/elastic solve':>16} {'ratio':>6} {'run s':>7}")
+    print(f"{'ranks':>5} {'dofs':>8} {'its/step (max)':>15} {'s/Newton it':>12} {'s/elastic solve':>16} "
+          f"{'ratio':>6} {'run s':>7}")
     for r in results:
         print(f"{r['ranks']:>5} {r['dofs']:>8} {max(r['newton_iterations_per_step']):>15} "
               f"{r['time_per_newton_iteration_s']:>12.4f} {r['elastic_assemble_solve_s']:>16.4f} "

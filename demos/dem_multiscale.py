@@ -4,9 +4,10 @@ A DEM triaxial test of 1800 polydisperse spheres at 170 kPa (the direct simulati
 into its 8 octants; each octant's friction μ = −q/p and dilatancy β = Δε_v/Δε_s, recorded every
 0.001 of axial strain against its accumulated deviatoric strain γ, drive one brick of a
 2 × 2 × 2 Drucker–Prager continuum whose only calibrated parameters are K and G, measured by
-the DEM with small strain probes of the consolidated packing. The continuum then predicts the test, and the prediction is compared with the DEM:
-q and ε_v versus ε_s, relative L2 differences, peak q. The same with the whole sample as one
-unit cell (the paper's Remark 4, ``--cells 1``).
+the DEM with small strain probes of the consolidated packing. The continuum then predicts the
+test, and the prediction is compared with the DEM: q and ε_v versus ε_s, relative L2
+differences, peak q. The same with the whole sample as one unit cell (the paper's Remark 4,
+``--cells 1``).
 
     mpirun -n 2 python demos/dem_multiscale.py             # full case into results/dem_multiscale
     python demos/dem_multiscale.py --cells 1               # only the one-cell variant

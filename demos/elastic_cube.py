@@ -21,12 +21,18 @@ mesh = dolfinx.mesh.create_box(comm, [np.zeros(3), np.full(3, L)], [6, 6, 6], do
 V = compat.vector_space(mesh, 1)
 lmbda, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
 u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
-eps = lambda w: ufl.sym(ufl.grad(w))
-sigma = lambda w: lmbda * ufl.tr(eps(w)) * ufl.Identity(3) + 2 * mu * eps(w)
+
+
+def eps(w):
+    return ufl.sym(ufl.grad(w))
+
+
+def sigma(w):
+    return lmbda * ufl.tr(eps(w)) * ufl.Identity(3) + 2 * mu * eps(w)
+
+
 a = compat.form(ufl.inner(sigma(u), eps(v)) * ufl.dx)
 L_form = compat.form(ufl.inner(dolfinx.fem.Constant(mesh, PETSc.ScalarType((0, 0, 0))), v) * ufl.dx)
-
-
 
 bcs = []
 for comp, where, value in [
@@ -57,5 +63,6 @@ uh.x.scatter_forward()
 szz = comm.allreduce(dolfinx.fem.assemble_scalar(compat.form(sigma(uh)[2, 2] * ufl.dx)), op=MPI.SUM) / L**3
 exact = -E * delta / L
 if comm.rank == 0:
-    print(f"elastic cube on {comm.size} rank(s), {V.dofmap.index_map.size_global * 3} dofs, dolfinx {dolfinx.__version__}")
+    print(f"elastic cube on {comm.size} rank(s), {V.dofmap.index_map.size_global * 3} dofs, "
+          f"dolfinx {dolfinx.__version__}")
     print(f"  mean sigma_zz = {szz:.6e} Pa, exact {exact:.6e} Pa, relative error {abs(szz / exact - 1):.2e}")

@@ -5,9 +5,9 @@ failed computation, exit 1) or a system error (``OSError``, exit 1) as one line
 ``granular-ms COMMAND: error: MESSAGE`` (the traceback only with ``-v``), Ctrl-C as
 ``granular-ms COMMAND: interrupted`` (exit 130), anything else — a bug — with its traceback
 (exit 1). Under ``mpirun`` the ranks agree on the outcome before they exit: the message of the
-first rank that has one is printed once, by rank 0, and every rank exits with the worst code; a rank whose peers do not answer
-(they wait in a collective it will never join) prints its message and ends the job with
-``MPI_Abort``, so no rank is left waiting. ``docs/errors-and-outputs.md`` has the details.
+first rank that has one is printed once, by rank 0, and every rank exits with the worst code; a
+rank whose peers do not answer (they wait in a collective it will never join) prints its message
+and ends the job with ``MPI_Abort``, so no rank is left waiting. ``docs/errors-and-outputs.md`` has the details.
 """
 
 from __future__ import annotations
@@ -242,7 +242,7 @@ def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
                 code = int(fn() or 0)
             except SystemExit as exc:
                 code = exc.code if isinstance(exc.code, int) else 1
-            except BaseException as exc:  # noqa: B902 - every failure is reported, Ctrl-C too
+            except BaseException as exc:  # every failure is reported, Ctrl-C too
                 code, text = _report(exc, name, verbose)
                 agreement = getattr(exc, "granular_ms_agreement", None)
                 shown = isinstance(exc, KeyboardInterrupt) and interrupts.announced()

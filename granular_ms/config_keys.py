@@ -113,8 +113,10 @@ REGION_KEYS = [
     CELLS_SPEC,
     Key("mapping", Choice(("cell", "nearest", "sets")), "cell", "how quadrature points find their cell"),
     Key("drive", Choice(DRIVES), "local", "look-up by the point's accumulated γ or the sample's"),
-    Key("by", Choice(("cell_centre", "point")), "cell_centre", "mapping = cell: locate the element centre or the point"),
-    Key("sets", Table(what="table of cell -> list of element centres"), None, "mapping = sets: element centres per cell", optional=True),
+    Key("by", Choice(("cell_centre", "point")), "cell_centre",
+        "mapping = cell: locate the element centre or the point"),
+    Key("sets", Table(what="table of cell -> list of element centres"), None,
+        "mapping = sets: element centres per cell", optional=True),
 ] + UPSCALE[1:]
 
 PROVIDERS = {
@@ -129,7 +131,8 @@ PROVIDERS = {
         Key("gamma", Reals(Real(ge=0.0, le=10.0), increasing=True), None, "accumulated γ of the rows", optional=True),
         Key("mu", Reals(MU), None, "μ at each γ", optional=True),
         Key("beta", Reals(BETA), None, "β at each γ", optional=True),
-        Key("file", Text(what="path"), None, "CSV file with columns gamma, mu, beta (instead of the lists)", optional=True),
+        Key("file", Text(what="path"), None, "CSV file with columns gamma, mu, beta (instead of the lists)",
+            optional=True),
         Key("drive", Choice(DRIVES), "local", "look-up by the point's accumulated γ or the sample's"),
     ],
     "dem": [
@@ -180,7 +183,8 @@ DEM_TRIAXIAL = [
     Key("dt_factor", Real(gt=0.0, le=0.5), 0.1, "time step as a fraction of sqrt(m_min / k_n)"),
     Key("inertial_number", Real(gt=0.0, le=0.01, why="quasi-static shearing needs I <= 1e-2"), 1e-3,
         "inertial number I = ε̇ d50 sqrt(ρ/σ_c) of the shearing"),
-    Key("consolidation_inertial_number", Real(gt=0.0, le=0.1), 1e-2, "inertial number capping the wall speeds of the consolidation"),
+    Key("consolidation_inertial_number", Real(gt=0.0, le=0.1), 1e-2,
+        "inertial number capping the wall speeds of the consolidation"),
     Key("consolidation_friction", Real(ge=0.0, le=2.0), 0.0, "particle friction during consolidation (0: densest)"),
     Key("local_damping_consolidation", Real(ge=0.0, lt=1.0), 0.7, "Cundall local damping during consolidation"),
     Key("local_damping_shear", Real(ge=0.0, lt=1.0), 0.1, "Cundall local damping while shearing"),
@@ -241,7 +245,8 @@ def markdown() -> str:
         "tables and keys are refused. A bad value stops the run before anything is built or",
         "written, with one line naming the file, the table and the key, e.g.",
         "",
-        "    small.toml: [loading] confining = 0: must be > 0 (Pa): a cohesionless cone has no strength without confinement",
+        "    small.toml: [loading] confining = 0: must be > 0 (Pa): a cohesionless cone has no strength"
+        " without confinement",
         "",
         "Checks across keys:",
         "",
@@ -277,7 +282,8 @@ def markdown() -> str:
             "where an option sets a configuration key (`dem triaxial --particles` is `n_particles`,",
             "`--inertial-number` is `inertial_number`, ...); a bad value is argparse's one-line usage",
             "error, exit status 2, e.g.", "",
-            "    granular-ms dem triaxial: error: argument --particles: n_particles = 3: must be >= 64: 4 spheres per side, 2 x 2 x 2 per octant",
+            "    granular-ms dem triaxial: error: argument --particles: n_particles = 3: must be >= 64:"
+            " 4 spheres per side, 2 x 2 x 2 per octant",
             "",
             "`dem triaxial` also refuses a run whose estimated memory exceeds the available memory or",
             "whose estimated time exceeds 30 days (`--no-size-check` skips that), and writes",

@@ -77,6 +77,8 @@ dump dm all local {DUMP_EVERY} sub_contacts.dump c_pgl[6] c_pgl[2] c_pgl[4] c_pg
         dumps = f"""dump da all custom {DUMP_EVERY} atoms_%_*.dump id type x y z radius xu yu zu ix iy iz
 dump dl all local {DUMP_EVERY} contacts_%_*.dump {c}"""
     lo, hi = 0.15 * L0, 0.85 * L0
+    printed = " ".join(f"${{{name}}}" for name in ("st", "s1", "s2", "s3", "s4", "s5", "s6", "vol"))
+    final = " ".join(f"{axis} final {_num(lo)} {_num(hi)}" for axis in "xyz")
     return f"""# granular-ms test: periodic cell, compression then shear
 atom_style granular
 atom_modify map array
@@ -108,8 +110,8 @@ variable s3 equal c_sig[3]
 variable s4 equal c_sig[4]
 variable s5 equal c_sig[5]
 variable s6 equal c_sig[6]
-fix out all print {DUMP_EVERY} "${{st}} ${{s1}} ${{s2}} ${{s3}} ${{s4}} ${{s5}} ${{s6}} ${{vol}}" file stress.txt screen no
-fix deform all deform 1 x final {_num(lo)} {_num(hi)} y final {_num(lo)} {_num(hi)} z final {_num(lo)} {_num(hi)} remap x
+fix out all print {DUMP_EVERY} "{printed}" file stress.txt screen no
+fix deform all deform 1 {final} remap x
 thermo {DUMP_EVERY}
 run {STEPS_COMPRESS}
 unfix deform

@@ -5,11 +5,11 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402
-import dolfinx.fem.petsc  # noqa: E402
-from petsc4py import PETSc  # noqa: E402
+import dolfinx
+import dolfinx.fem.petsc
+from petsc4py import PETSc
 
-from granular_ms.continuum import compat  # noqa: E402
+from granular_ms.continuum import compat
 
 pytestmark = pytest.mark.mpi
 
@@ -58,7 +58,9 @@ def test_quadrature_values_match_form_compiler(cell):
     xq = compat.evaluate(compat.expression(x, points), mesh, owned)  # (cells, points, 3)
     detj = compat.evaluate(compat.expression(abs(ufl.JacobianDeterminant(mesh)), points), mesh, owned)[..., 0]
 
-    f = lambda y: 1.0 + y[..., 0] * y[..., 1] + y[..., 2] ** 2  # degree 2: integrated exactly
+    def f(y):  # degree 2: integrated exactly
+        return 1.0 + y[..., 0] * y[..., 1] + y[..., 2] ** 2
+
     dx = compat.quadrature_measure(mesh, degree)
     exact = allsum(dolfinx.fem.assemble_scalar(compat.form((1.0 + x[0] * x[1] + x[2] ** 2) * dx)))
     # on [0,2]x[0,1]x[0,0.5]: ∫1 = 1, ∫xy = 2·0.5·0.5 = 0.5, ∫z² = 2·1·0.5³/3
@@ -87,7 +89,10 @@ def test_form_options_and_lifting_solve_linear_field_exactly():
     """Poisson with a linear exact solution: P1 reproduces it, so lifting and set_bc are right."""
     mesh = box("tetrahedron", (4, 3, 2))
     V = compat.function_space(mesh, "Lagrange", 1)
-    exact = lambda x: 1.0 + x[0] + 2.0 * x[1] - 3.0 * x[2]
+
+    def exact(x):
+        return 1.0 + x[0] + 2.0 * x[1] - 3.0 * x[2]
+
     g = dolfinx.fem.Function(V)
     g.interpolate(exact)
     mesh.topology.create_connectivity(2, 3)
@@ -187,7 +192,8 @@ def test_create_mesh_from_arrays_on_rank_zero(cell, x, cells, volume):
     assert compat.cell_name(mesh) == cell
     assert mesh.topology.index_map(3).size_global == comm.bcast(len(cells), root=0)
     one = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
-    assert allsum(dolfinx.fem.assemble_scalar(compat.form(one * ufl.dx(domain=mesh)))) == pytest.approx(volume, rel=1e-14)
+    measured = allsum(dolfinx.fem.assemble_scalar(compat.form(one * ufl.dx(domain=mesh))))
+    assert measured == pytest.approx(volume, rel=1e-14)
     points, _ = compat.quadrature_points(mesh, 1)
     owned = np.arange(compat.num_owned_cells(mesh), dtype=np.int32)
     detj = compat.evaluate(compat.expression(ufl.JacobianDeterminant(mesh), points), mesh, owned)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import dolfinx  # noqa: F401
+import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 
 from granular_ms.errors import InputError
 from granular_ms.micro.upscale import linear_part

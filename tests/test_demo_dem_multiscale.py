@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402,F401
+import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 
-from granular_ms.pivs import PivHistory  # noqa: E402
-from granular_ms.workflows import compare, on_root  # noqa: E402
-from granular_ms.micro.upscale import hold_elastic_range  # noqa: E402
+from granular_ms.pivs import PivHistory
+from granular_ms.workflows import compare, on_root
+from granular_ms.micro.upscale import hold_elastic_range
 
 DEMO = Path(__file__).parents[1] / "demos" / "dem_multiscale.py"
 COMM = MPI.COMM_WORLD

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402,F401
+import dolfinx
 
-from granular_ms.workflows import experiment_multiscale as em  # noqa: E402
+from granular_ms.workflows import experiment_multiscale as em
 
 DEMO = Path(__file__).parents[1] / "demos" / "experiment_multiscale.py"
 COMM = MPI.COMM_WORLD
@@ -82,7 +82,8 @@ def _pinned(demo, name, summary):
     got = {"relative_l2_q": cmp["relative_l2_q"], "peak_q_multiscale": cmp["peak_q_multiscale"],
            "final_q_multiscale": cmp["final_q_multiscale"], "band_overlap": band["overlap"],
            "mean_eps_s_model": band["mean_eps_s_model"]}
-    # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by up to ~6e-4 (final q), more for the L2 below
+    # deterministic; Debian 12 and 13 (gmsh 4.8 / 4.13, numpy 1.24 / 2.2) differ by up to ~6e-4 (final q),
+    # more for the L2 below
     for key, value in demo.PINNED[name].items():
         if isinstance(value, dict):  # measured apart on Debian 12 and 13
             value = value["0.9" if dolfinx.__version__.startswith("0.9") else "0.5"]

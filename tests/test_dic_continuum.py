@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402,F401
+import dolfinx
 
-from granular_ms import providers  # noqa: E402
-from granular_ms.dic import output  # noqa: E402
-from granular_ms.dic.band import fit_plane  # noqa: E402
-from granular_ms.dic.analysis import analyse_dataset  # noqa: E402
-from granular_ms.dic.dataset import open_dataset  # noqa: E402
-from granular_ms.dic.synthesize import Spec, synthesize  # noqa: E402
+from granular_ms import providers
+from granular_ms.dic import output
+from granular_ms.dic.band import fit_plane
+from granular_ms.dic.analysis import analyse_dataset
+from granular_ms.dic.dataset import open_dataset
+from granular_ms.dic.synthesize import Spec, synthesize
 
 pytestmark = pytest.mark.mpi
 COMM = MPI.COMM_WORLD
@@ -40,8 +40,6 @@ def experiment(tmp_path_factory):
 
 
 def test_xdmf_strain_fields_on_the_dic_brick_mesh(experiment):
-    import dolfinx
-
     from granular_ms.continuum import compat, meshes
     from granular_ms.dic.xdmf import FIELDS, element_numbers, write_strain_fields
 
@@ -117,7 +115,8 @@ def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
         y = np.concatenate([[values[split]], values[split:]])
         return lambda g: np.interp(g, x, y) if g > g_st[split - 1] else np.interp(g, g_st, values)
 
-    nn = np.sqrt(((centres[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2) + np.diag(np.full(len(centres), np.inf)))
+    nn = np.sqrt(((centres[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+                 + np.diag(np.full(len(centres), np.inf)))
     spacing = float(np.median(nn.min(axis=1)))
     point, normal, half = fit_plane(centres, in_band, spacing)
     split_calls = 0
@@ -135,7 +134,8 @@ def test_dic_provider_drives_a_triaxial_run_on_a_gmsh_cylinder(experiment):
         if g > g_st[split - 1]:
             split_calls += 1
             assert COMM.allreduce(int(near_band.sum())) > 0 and COMM.allreduce(int((~near_band).sum())) > 0
-    assert COMM.allreduce(split_calls) >= 1, f"the run never reached the localisation stage (gamma {solver.global_gamma:.4f})"
+    assert COMM.allreduce(split_calls) >= 1, \
+        f"the run never reached the localisation stage (gamma {solver.global_gamma:.4f})"
     # the solver holds the split values of the last step at its quadrature points
     assert np.array_equal(solver.beta, field.calls[-1][2])
 

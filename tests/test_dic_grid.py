@@ -110,7 +110,8 @@ def test_dataset_files_in_stage_order(tmp_path):
 
 def test_missing_stage_names_the_directory_and_the_file(tmp_path):
     root = _dataset(tmp_path / "d", stages=(1, 2, 4))
-    with pytest.raises(DicError, match=re.escape(str(root)) + ".*stage 3 is missing.*stage_3.tsv.*stage_02.csv.*stage_04.csv"):
+    with pytest.raises(DicError,
+                       match=re.escape(str(root)) + ".*stage 3 is missing.*stage_3.tsv.*stage_02.csv.*stage_04.csv"):
         stage_files(root)
 
 

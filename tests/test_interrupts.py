@@ -80,7 +80,7 @@ def test_an_interrupt_during_an_import_comes_once_the_import_is_over(tmp_path, m
     monkeypatch.syspath_prepend(str(tmp_path))
     with pytest.raises(KeyboardInterrupt):
         with interrupts.installed():
-            import slow_module_for_interrupts  # noqa: F401
+            import slow_module_for_interrupts  # noqa: F401 - imported for the SIGINT its import sends
             _wait_for_interrupt()
     assert sys.modules["slow_module_for_interrupts"].COMPLETE
 

@@ -12,11 +12,11 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402
-import gmsh  # noqa: E402,F401
+import dolfinx
+import gmsh
 
-from granular_ms.continuum import compat, meshes  # noqa: E402
-from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP  # noqa: E402
+from granular_ms.continuum import compat, meshes
+from granular_ms.continuum.meshes import BOTTOM, LATERAL, TOP
 
 pytestmark = pytest.mark.mpi
 
@@ -249,8 +249,6 @@ def test_from_config_errors_name_the_field(comm, table, words):
 
 
 def test_gmsh_session_of_the_caller_is_left_open(comm):
-    import gmsh
-
     was_open = meshes._gmsh_is_initialized(gmsh)
     if not was_open:
         meshes.cylinder(comm, D, H, 0.003)

@@ -194,7 +194,7 @@ def test_file_errors_name_the_file_and_the_field(tmp_path):
     with pytest.raises(SnapshotError, match=rf"snapshot {text}: is not a valid .npz file \(not a zip archive\)"):
         load_snapshot(text)
     bad = _rewrite(good, tmp_path / "g.npz", ids=np.array([1.5] * 27))
-    with pytest.raises(SnapshotError, match=rf"snapshot .*g.npz: ids must hold integers"):
+    with pytest.raises(SnapshotError, match=r"snapshot .*g.npz: ids must hold integers"):
         load_snapshot(bad)
 
 

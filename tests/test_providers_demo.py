@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-import dolfinx  # noqa: E402,F401
+import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 
 DEMO = Path(__file__).parents[1] / "demos" / "custom_provider.py"
 

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402,F401
+import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 
-from granular_ms import config, providers  # noqa: E402
-from granular_ms.continuum import meshes  # noqa: E402
-from granular_ms.continuum.triaxial import TriaxialSolver  # noqa: E402
-from granular_ms.settings import Loading, Material, SolverOptions  # noqa: E402
-from granular_ms.micro import load_snapshots, piv_histories  # noqa: E402
-from granular_ms.multiscale import run_triaxial  # noqa: E402
+from granular_ms import config, providers
+from granular_ms.continuum import meshes
+from granular_ms.continuum.triaxial import TriaxialSolver
+from granular_ms.settings import Loading, Material, SolverOptions
+from granular_ms.micro import load_snapshots, piv_histories
+from granular_ms.multiscale import run_triaxial
 
 DEM = {"n_particles": 200, "axial_strain": 0.03, "snapshot_spacing": 0.005,
        "inertial_number": 5e-3, "seed": 2, "block_steps": 500}

@@ -8,20 +8,19 @@ yield, quadratic Newton convergence, and agreement between 1 and 2 ranks.
 import csv
 import json
 
-import numpy as np
 import pytest
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402,F401
+import dolfinx
 
-from granular_ms import config  # noqa: E402
-from granular_ms.continuum import meshes  # noqa: E402
-from granular_ms.continuum.drucker_prager import limit_deviator_triaxial  # noqa: E402
-from granular_ms.continuum.triaxial import ConvergenceError, TriaxialSolver  # noqa: E402
-from granular_ms.multiscale import run_triaxial  # noqa: E402
-from granular_ms.providers.constant import ConstantField  # noqa: E402
-from granular_ms.providers.table import TableField  # noqa: E402
-from granular_ms.settings import Loading, Material, SolverOptions  # noqa: E402
+from granular_ms import config
+from granular_ms.continuum import meshes
+from granular_ms.continuum.drucker_prager import limit_deviator_triaxial
+from granular_ms.continuum.triaxial import ConvergenceError, TriaxialSolver
+from granular_ms.multiscale import run_triaxial
+from granular_ms.providers.constant import ConstantField
+from granular_ms.providers.table import TableField
+from granular_ms.settings import Loading, Material, SolverOptions
 
 pytestmark = pytest.mark.mpi
 
@@ -73,7 +72,6 @@ def test_reaction_is_platen_stress_times_area(homogeneous):
     _, (solver, recs) = homogeneous
     import ufl
 
-    import dolfinx
     from granular_ms.continuum import compat
 
     one = dolfinx.fem.Constant(solver.mesh, 1.0)

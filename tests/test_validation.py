@@ -112,7 +112,8 @@ def test_cross_key_checks():
     with pytest.raises(config.ConfigError, match=r"\[provider\] speed: must be a finite number"):
         config.from_dict(_with("provider", name="plug-in", speed=math.inf), "g.toml")
     with pytest.raises(config.ConfigError, match=r"\[provider.triaxial\] inertial_number = 1.0: must be <= 0.01"):
-        config.from_dict({**GOOD, "provider": {"name": "dem", "run": "r", "triaxial": {"inertial_number": 1.0}}}, "g.toml")
+        config.from_dict({**GOOD, "provider": {"name": "dem", "run": "r", "triaxial": {"inertial_number": 1.0}}},
+                         "g.toml")
 
 
 def test_check_size_compares_with_the_memory_given():

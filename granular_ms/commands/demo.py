@@ -85,8 +85,8 @@ def dem_config(args):
 def report_dem(summary: dict, out) -> None:
     """The lines a user reads at the end of the DEM demo (rank 0)."""
     e = summary["elastic"]
-    print(f"DEM: {summary['dem']['n_particles']} spheres, {summary['stages']} stages, "
-          f"{'reused from ' + str(out) + '/dem' if summary['dem']['cached'] else 'ran in %.0f s' % summary['wall_time_s']['dem']}; "
+    dem = f"reused from {out}/dem" if summary["dem"]["cached"] else "ran in %.0f s" % summary["wall_time_s"]["dem"]
+    print(f"DEM: {summary['dem']['n_particles']} spheres, {summary['stages']} stages, {dem}; "
           f"K = {e['bulk_modulus'] / 1e6:.4g} MPa, G = {e['shear_modulus'] / 1e6:.4g} MPa "
           f"(nu = {e['poisson']:.3f}) from the {e['method']}; mu held over stages "
           f"0..{summary['linear_part']['last_stage']}")
@@ -203,7 +203,8 @@ def report_experiment(summary: dict, out) -> None:
           f"band overlap (eps_s > {b['threshold']:g}) at stage {b['stage']}: "
           + ("none" if b['overlap'] is None else f"{100 * b['overlap']:.0f} %")
           + ("" if b.get("mean_eps_s_ratio") is None else
-             f", mean eps_s over the measured band {b['mean_eps_s_model']:.3f} (measured {b['mean_eps_s_measured']:.3f})"))
+             f", mean eps_s over the measured band {b['mean_eps_s_model']:.3f} "
+             f"(measured {b['mean_eps_s_measured']:.3f})"))
     for w in summary.get("warnings", []):
         print(f"WARNING: {w}")
     print(f"figures: {', '.join(f'{out}/{name}' for name in summary['figures'].values())}; "

@@ -243,7 +243,7 @@ def _write(args, a, stage: Path, comm) -> list[str]:
     written = on_root(comm, tables, "writing the analysis")
     if not args.no_xdmf:
         try:
-            import dolfinx  # noqa: F401
+            import dolfinx  # noqa: F401 - only whether it imports
         except ImportError:
             log.warning("dolfinx is not installed: strain_fields.xdmf not written")
         else:

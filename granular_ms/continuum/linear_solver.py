@@ -18,8 +18,6 @@ import math
 import numpy as np
 from petsc4py import PETSc
 
-from granular_ms.continuum import compat
-
 #: Accepted names of the ``[solver] linear`` option.
 LINEAR_SOLVERS = ("mumps", "gamg", "hypre", "auto")
 

@@ -204,7 +204,7 @@ def _gmsh_is_initialized(gmsh) -> bool:
         return bool(gmsh.isInitialized())
     try:  # older gmsh: a session always holds at least one model; a finalised one raises
         return len(gmsh.model.list()) > 0
-    except Exception:  # noqa: BLE001 - gmsh raises a bare Exception
+    except Exception:  # gmsh raises a bare Exception
         return False
 
 
@@ -323,7 +323,7 @@ def cylinder(
                 if cell == "hexahedron" and types != [_GMSH_HEXAHEDRON]:
                     raise RuntimeError(f"O-grid meshing produced gmsh element types {types}, expected only hexahedra")
                 model = gmsh.model
-            except Exception as exc:  # noqa: BLE001 - reported on every rank below
+            except Exception as exc:  # reported on every rank below
                 error = f"{type(exc).__name__}: {exc}"
                 session.close()
         error = comm.bcast(error, root=rank)

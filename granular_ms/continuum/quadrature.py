@@ -52,7 +52,8 @@ class MaterialPoints:
         detj = self._evaluate_once(abs(ufl.JacobianDeterminant(mesh))).reshape(len(self.cells), -1)
         self.volumes = (detj * weights).reshape(-1)
         vol_cell = detj @ weights
-        centres = np.einsum("cq,cqk->ck", detj * weights, self.points.reshape(len(self.cells), -1, 3)) / vol_cell[:, None]
+        centres = (np.einsum("cq,cqk->ck", detj * weights, self.points.reshape(len(self.cells), -1, 3))
+                   / vol_cell[:, None])
         self.cell_centres = np.repeat(centres, self.points_per_cell, axis=0)
         self.n = len(self.volumes)
 

@@ -181,7 +181,8 @@ class TriaxialSolver:
         self.f_ext_form = -self.confining * ufl.dot(n, v) * ds(LATERAL)
         internal = ufl.dot(self.points.stress, mandel_strain(v)) * dx
         self.R = compat.form(internal - self.f_ext_form)
-        self.J = compat.form(ufl.dot(self.law.tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
+        self.J = compat.form(
+            ufl.dot(self.law.tangent_action(self.points.tangent, mandel_strain(w)), mandel_strain(v)) * dx)
 
     def _facets(self, tag):
         return self.facet_tags.find(tag)

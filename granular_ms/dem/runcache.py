@@ -41,7 +41,7 @@ def settings_of(directory: Path) -> dict | None:
         return None
     try:
         return load_checkpoint(directory / CHECKPOINT)[1].get("config")
-    except Exception as exc:  # noqa: BLE001 - any unreadable checkpoint: run anew, say why
+    except Exception as exc:  # any unreadable checkpoint: run anew, say why
         log.warning("%s: %s; it is not continued", directory / CHECKPOINT, exc)
         return None
 

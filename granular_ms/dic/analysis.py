@@ -352,9 +352,11 @@ def _mu_cv(cal, curve, rows, beta, plastic_shear, split, options):
         if options.mu_cv_rule == "stress-dilatancy":
             source += " (no homogeneous plastic stage for Eq. 2.16)"
     if fit is not None and abs(fit - elastic_end) > 0.02:
+        why = ("the first plastic stages are contractive" if fit > elastic_end
+               else "the material yields before beta reaches 0")
         warnings.append(f"mu_cv: -q/p at the end of the elastic stages is {elastic_end:.4f}, "
                         f"-q/p - beta of the homogeneous plastic stages {fit:.4f}; "
-                        f"{'the first plastic stages are contractive' if fit > elastic_end else 'the material yields before beta reaches 0'}; "
+                        f"{why}; "
                         f"using {value:.4f} ({options.mu_cv_rule})")
         log.warning("CALIBRATION WARNING: %s", warnings[-1])
     log.info("mu_cv = %.4f: %s", value, source)

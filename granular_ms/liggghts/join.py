@@ -1,8 +1,8 @@
 """Atom frames + contact frames of the same timesteps → grain-scale snapshots.
 
 For every dumped timestep (sorted; stage ``k`` is the ``k``-th of them, ``timestep`` the
-LIGGGHTS step; particle rows sorted by id) the particles of the atom dumps and the contacts of the local dumps are joined
-by particle id:
+LIGGGHTS step; particle rows sorted by id) the particles of the atom dumps and the contacts of
+the local dumps are joined by particle id:
 
 - ``positions`` wrapped into the box on periodic axes; ``displacements`` are unwrapped motion
   since the first timestep (from ``xu`` or image flags; without them, periodic axes are unwrapped

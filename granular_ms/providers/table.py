@@ -27,9 +27,11 @@ class TableField:
         g, m, b = (np.asarray(a, dtype=float) for a in (self.gamma, self.mu, self.beta))
         for name, a in (("gamma", g), ("mu", m), ("beta", b)):
             if a.ndim != 1 or len(a) < 1 or not np.all(np.isfinite(a)):
-                raise ValueError(f"provider 'table' ({self.source}): column {name!r} must be a non-empty list of finite numbers")
+                raise ValueError(f"provider 'table' ({self.source}): column {name!r} must be a non-empty list of "
+                                 "finite numbers")
         if not (len(g) == len(m) == len(b)):
-            raise ValueError(f"provider 'table' ({self.source}): gamma, mu and beta have lengths {len(g)}, {len(m)}, {len(b)}")
+            raise ValueError(f"provider 'table' ({self.source}): gamma, mu and beta have lengths "
+                             f"{len(g)}, {len(m)}, {len(b)}")
         if np.any(np.diff(g) <= 0):
             raise ValueError(f"provider 'table' ({self.source}): gamma must increase strictly")
         object.__setattr__(self, "gamma", g)
@@ -50,7 +52,8 @@ class TableField:
                     try:
                         cols[name].append(float(row[name]))
                     except (TypeError, ValueError):
-                        raise ValueError(f"{path} row {lineno}: column {name!r} is not a number: {row[name]!r}") from None
+                        raise ValueError(f"{path} row {lineno}: column {name!r} is not a number: "
+                                         f"{row[name]!r}") from None
         return cls(cols["gamma"], cols["mu"], cols["beta"], drive=drive, source=str(path))
 
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:

@@ -74,7 +74,8 @@ def plot_beta(a, path) -> Path:
     lim = float(np.percentile(np.abs(finite), 98)) if finite.size else 1.0
     ax_m.scatter(1e3 * s[near], 1e3 * z[near], c="0.85", s=MARKER, marker="s")
     sc = _map(ax_m, s[near], z[near], beta, cmap="coolwarm", vmin=-lim, vmax=lim)
-    fig.colorbar(sc, ax=ax_m, label=r"element plastic $\beta = \Delta\varepsilon^p_v/\Delta\varepsilon^p_s$ (> 0 dilative)")
+    fig.colorbar(sc, ax=ax_m,
+                 label=r"element plastic $\beta = \Delta\varepsilon^p_v/\Delta\varepsilon^p_s$ (> 0 dilative)")
     ax_m.set_ylabel("height (mm)")
     ax_m.set_title(f"increment {k - 1}→{k} (grey: not shearing)", fontsize="small")
     g = 100 * a.eps_s_global
