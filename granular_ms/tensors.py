@@ -114,11 +114,6 @@ def stress_invariants(sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean_stress(sigma), deviator_stress(sigma)
 
 
-def strain_invariants(eps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(ε_v, ε_s)`` of a strain array."""
-    return volumetric_strain(eps), deviatoric_strain(eps)
-
-
 def triaxial(axial: float | np.ndarray, radial: float | np.ndarray) -> np.ndarray:
     """Full tensor ``diag(radial, radial, axial)`` (z is the triaxial axis), shape ``(..., 3, 3)``."""
     axial, radial = np.broadcast_arrays(np.asarray(axial, float), np.asarray(radial, float))
@@ -138,7 +133,6 @@ __all__ = [
     "from_mandel",
     "mean_stress",
     "norm",
-    "strain_invariants",
     "stress_invariants",
     "to_mandel",
     "trace",

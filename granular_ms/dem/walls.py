@@ -15,10 +15,6 @@ from granular_ms.dem.kernels import WALL_SERVO, WALL_VELOCITY
 WALL_NAMES = ("x-", "x+", "y-", "y+", "z-", "z+")
 
 
-def wall_axis(k: int) -> int:
-    return k // 2
-
-
 def outward_sign(k: int) -> float:
     """+1 for an upper wall, −1 for a lower one."""
     return 1.0 if k % 2 else -1.0
@@ -62,7 +58,6 @@ __all__ = [
     "box_lengths",
     "outward_sign",
     "wall_areas",
-    "wall_axis",
     "wall_pushes",
     "wall_stress",
 ]

@@ -14,7 +14,6 @@ from granular_ms.liggghts.files import expand
 from granular_ms.liggghts.join import (
     UNITS, read_atoms, read_contacts, read_snapshots, read_wall_contacts, to_snapshots)
 from granular_ms.liggghts.local import ColumnMap, ContactFrame, parse_columns
-from granular_ms.liggghts.reader import dump_kind, read_dump
 from granular_ms.liggghts.walls import WallFrame, parse_wall_map
 
 __all__ = [
@@ -31,13 +30,11 @@ __all__ = [
     "UnknownIdError",
     "WallFrame",
     "atom_frame",
-    "dump_kind",
     "expand",
     "parse_columns",
     "parse_wall_map",
     "read_atoms",
     "read_contacts",
-    "read_dump",
     "read_snapshots",
     "read_wall_contacts",
     "to_snapshots",

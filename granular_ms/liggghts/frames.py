@@ -26,7 +26,6 @@ import dataclasses
 import gzip
 import logging
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -291,13 +290,4 @@ def _parse_rows(rows: list[str], path: Path, first_line: int, columns: list[str]
     raise DumpFormatError(f"{ncol} values per row", "rows of different lengths", path, first_line)
 
 
-def iter_frames(paths) -> Iterator[Frame | Rows]:
-    for p in paths:
-        result = read_file(p)
-        if isinstance(result, Rows):
-            yield result
-        else:
-            yield from result
-
-
-__all__ = ["Frame", "KINDS", "Rows", "iter_frames", "open_text", "read_file"]
+__all__ = ["Frame", "KINDS", "Rows", "open_text", "read_file"]

@@ -33,7 +33,6 @@ import re
 import numpy as np
 
 from granular_ms.liggghts.errors import DumpFormatError, MissingColumnError
-from granular_ms.liggghts.frames import Frame
 
 #: Keyword groups of compute pair/gran/local in output order: (keyword, fields or a width).
 KEYWORD_ORDER = (
@@ -256,9 +255,5 @@ def contact_frame(timestep: int, blocks: list[tuple[np.ndarray, object, int]],
         periodic=col("periodic") if "periodic" in index else None, pieces=pieces)
 
 
-def frame_blocks(frame: Frame) -> tuple[np.ndarray, object, int]:
-    return frame.data, frame.path, frame.columns_line + 1
-
-
 __all__ = ["AUTO", "ColumnMap", "ContactFrame", "DEFAULT_KEYWORDS", "KEYWORD_ORDER",
-           "contact_frame", "frame_blocks", "parse_columns", "resolve"]
+           "contact_frame", "parse_columns", "resolve"]
