@@ -1,9 +1,10 @@
 """The provider → continuum seam: one batched call on arrays, and a few optional hooks.
 
-The continuum asks a :class:`PIVField` for the friction μ and dilatancy β at its quadrature
-points, once per load step (the values are then frozen within the step). Everything a provider
-knows — unit cells, shear-band masks, curves — stays behind this call; a provider never sees
-dolfinx, and the continuum never knows where the PIVs come from.
+The continuum asks a :class:`PIVField` for its plastic internal variables (PIVs), the friction
+μ and the dilatancy β, at its quadrature points, once per load step (the values are then frozen
+within the step). Everything a provider knows — unit cells, shear-band masks, curves — stays
+behind this call; a provider never sees dolfinx, and the continuum never knows where the PIVs
+come from.
 
 A *live* provider (one whose answer depends on the path the continuum takes, e.g. grain cells
 driven by the continuum's strain) may also declare the optional parts of :class:`LiveField`:
