@@ -52,9 +52,9 @@ CONFIG = {
 
 def main(out_dir=None) -> dict:
     from granular_ms import config
-    from granular_ms.multiscale import run_triaxial
+    from granular_ms.multiscale import run_continuum_triaxial
 
-    summary = run_triaxial(config.from_dict(CONFIG), out_dir=out_dir)
+    summary = run_continuum_triaxial(config.from_dict(CONFIG), out_dir=out_dir)
     print(f"peak q = {summary['peak_q']:.6g} Pa, final q = {summary['final_q']:.6g} Pa")
     return summary
 

@@ -91,7 +91,7 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     return ContinuumRun(summary, solver.records)
 
 
-def run_triaxial(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None) -> dict:
+def run_continuum_triaxial(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None) -> dict:
     """Run the continuum triaxial of ``config`` (:func:`run_continuum`); returns the summary
     dictionary (the content of ``summary.json``)."""
     return run_continuum(config, comm, out_dir).summary

@@ -20,7 +20,7 @@ from granular_ms.continuum import meshes
 from granular_ms.continuum.triaxial import TriaxialSolver
 from granular_ms.settings import Loading, Material, SolverOptions
 from granular_ms.micro import load_snapshots, piv_histories
-from granular_ms.multiscale import run_triaxial
+from granular_ms.multiscale import run_continuum_triaxial
 
 DEM = {"n_particles": 200, "axial_strain": 0.03, "snapshot_spacing": 0.005,
        "inertial_number": 5e-3, "seed": 2, "block_steps": 500}
@@ -115,7 +115,7 @@ def test_dem_provider_through_a_run_configuration(dem_run, shared_tmp):
                      "cells": "octants", "mapping": "nearest"},
         "output": {"dir": str(shared_tmp / "out"), "xdmf": False},
     })
-    summary = run_triaxial(cfg)
+    summary = run_continuum_triaxial(cfg)
     assert summary["steps"] == 2 and summary["provider"]["name"] == "dem"
 
 

@@ -17,7 +17,7 @@ from granular_ms import config
 from granular_ms.continuum import meshes
 from granular_ms.continuum.drucker_prager import limit_deviator_triaxial
 from granular_ms.continuum.triaxial import ConvergenceError, TriaxialSolver
-from granular_ms.multiscale import run_triaxial
+from granular_ms.multiscale import run_continuum_triaxial
 from granular_ms.providers.constant import ConstantField
 from granular_ms.providers.table import TableField
 from granular_ms.settings import Loading, Material, SolverOptions
@@ -140,7 +140,7 @@ def test_config_run_writes_curves_summary_and_fields(shared_tmp):
         "provider": {"name": "constant", "mu": MU, "beta": BETA},
         "output": {"dir": str(shared_tmp / "run")},
     })
-    summary = run_triaxial(cfg)
+    summary = run_continuum_triaxial(cfg)
     MPI.COMM_WORLD.Barrier()
     out = shared_tmp / "run"
     with open(out / "curves.csv") as f:

@@ -57,7 +57,7 @@ def _config(args):
         raise InputError(str(exc)) from None
 
 
-def run_triaxial(args) -> int:
+def run_dem_triaxial_command(args) -> int:
     from granular_ms.dem.runcache import ensure_run
     from granular_ms.dem.triaxial import RUN_JSON
     from granular_ms.workflows.parallel import world
@@ -115,5 +115,5 @@ def register(sub) -> None:
                    help="replace a run with other settings in DIR")
     t.add_argument("--progress", action="store_true", help="progress bar even without a terminal")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.set_defaults(func=run_triaxial)
+    t.set_defaults(func=run_dem_triaxial_command)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])

@@ -37,9 +37,9 @@ def run(args) -> int:
     out = Path(args.out) if args.out else cfg.output_dir
     option = "--out" if args.out else f"{args.config}: [output] dir"
     with staged(out, comm=comm, option=option, inputs=[args.config]) as stage:
-        from granular_ms.multiscale import run_triaxial  # dolfinx: only once --out is usable
+        from granular_ms.multiscale import run_continuum_triaxial  # dolfinx: only once --out is usable
 
-        summary = run_triaxial(cfg, comm, out_dir=stage)
+        summary = run_continuum_triaxial(cfg, comm, out_dir=stage)
     if comm.rank == 0:
         print(f"peak q = {summary['peak_q']:.6g} Pa, final q = {summary['final_q']:.6g} Pa, "
               f"{summary['steps']} steps, {summary['newton_iterations']} Newton iterations, "

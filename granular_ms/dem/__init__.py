@@ -12,7 +12,7 @@ from granular_ms.dem.params import (
     parameter_set,
 )
 from granular_ms.dem.snapshots import engine_snapshot
-from granular_ms.dem.triaxial import TriaxialConfig, TriaxialRun, run_triaxial
+from granular_ms.dem.triaxial import TriaxialConfig, TriaxialRun, run_dem_triaxial
 from granular_ms.dem.walls import WALL_NAMES, wall_stress
 
 __all__ = [
@@ -32,7 +32,7 @@ __all__ = [
     "load_checkpoint",
     "loose_packing",
     "parameter_set",
-    "run_triaxial",
+    "run_dem_triaxial",
     "save_checkpoint",
     "stable_time_step",
     "wall_stress",

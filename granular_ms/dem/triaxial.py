@@ -628,8 +628,8 @@ class TriaxialRun:
         }
 
 
-def run_triaxial(config: TriaxialConfig | None = None, out: str | Path | None = None,
-                 progress: bool = False, **kw) -> dict:
+def run_dem_triaxial(config: TriaxialConfig | None = None, out: str | Path | None = None,
+                     progress: bool = False, **kw) -> dict:
     """Configure and run a triaxial test (``kw`` override :class:`TriaxialConfig` fields)."""
     cfg = config or TriaxialConfig(**kw)
     if config is not None and kw:
@@ -637,5 +637,5 @@ def run_triaxial(config: TriaxialConfig | None = None, out: str | Path | None = 
     return TriaxialRun(cfg, out, progress).run()
 
 
-__all__ = ["HISTORY_COLUMNS", "MIN_COORDINATION", "TriaxialConfig", "TriaxialRun", "run_triaxial",
+__all__ = ["HISTORY_COLUMNS", "MIN_COORDINATION", "TriaxialConfig", "TriaxialRun", "run_dem_triaxial",
            "unstable_packing"]
