@@ -21,7 +21,7 @@ def test_octants_of_a_lattice_hold_equal_counts_and_named_by_side():
     assert len(cells) == 8 and cells.kind == "octants"
     assert cells.counts.tolist() == [12] * 8
     assert cells.names[0] == "x-y-z-" and cells.names[7] == "x+y+z+"
-    assert cells.names[1] == "x-y-z+"  # z runs fastest
+    assert cells.names[1] == "x+y-z-"  # x runs fastest, as in the continuum's grid
     np.testing.assert_allclose(cells.fractions.sum(), 1.0)
     assert "cell 5 (x+y-z+)" in cells.describe(5)
 

@@ -51,7 +51,7 @@ def test_grid_map_numbering_is_that_of_the_unit_cells():
 
 def test_octant_of_an_element_centre():
     centres = [[0.5, 1, 1.5], [0.5, 1, 4.5], [0.5, 3, 1.5], [1.5, 3, 4.5]]
-    np.testing.assert_array_equal(GridMap()(query(centres)), [0, 1, 2, 7])
+    np.testing.assert_array_equal(GridMap()(query(centres)), [0, 4, 2, 7])  # x fastest
 
 
 def test_nearest_centre_scaled_from_the_sample():

@@ -41,7 +41,7 @@ class Recorder:
 def expected_octant(centres, bounds):
     mid = 0.5 * (bounds[0] + bounds[1])
     i = (centres > mid).astype(int)
-    return (i[:, 0] * 2 + i[:, 1]) * 2 + i[:, 2]
+    return i[:, 0] + 2 * (i[:, 1] + 2 * i[:, 2])  # x fastest, as micro.cells.grid_cells
 
 
 def solve_on_bricks(field, confining, steps=4, axial_strain=0.02, shear_modulus=2e7):

@@ -363,8 +363,8 @@ def grid_cells(shape: tuple[int, int, int]) -> np.ndarray:
     """Hexahedra ``(num_cells, 8)`` of a node grid of ``shape = (nx, ny, nz)`` nodes.
 
     Node (i, j, k) has number ``i + nx·(j + ny·k)``; cell (i, j, k) has number
-    ``i + (nx−1)·(j + (ny−1)·k)`` and its nodes in dolfinx's tensor-product order
-    (x fastest, then y, then z).
+    ``i + (nx−1)·(j + (ny−1)·k)`` (the cell order of :func:`granular_ms.micro.cells.grid_cells`
+    too) and its nodes in dolfinx's tensor-product order (x fastest, then y, then z).
     """
     nx, ny, nz = shape
     i, j, k = (a.ravel() for a in np.meshgrid(np.arange(nx - 1), np.arange(ny - 1), np.arange(nz - 1), indexing="ij"))

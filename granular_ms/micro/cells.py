@@ -7,7 +7,8 @@ Three ways to build one (all from the reference :class:`~granular_ms.micro.snaps
 - :func:`label_cells` — user labels per particle id (e.g. "band" / "outside").
 
 A particle belongs to the cell that holds its centre at the reference stage and stays there.
-Cell ``k`` of a grid is ``(ix * ny + iy) * nz + iz``. Each cell has a volume *fraction* of the
+Cell ``k`` of a grid is ``ix + nx * (iy + ny * iz)`` (x fastest, then y, then z), the order of
+:func:`granular_ms.continuum.meshes.grid_cells`. Each cell has a volume *fraction* of the
 sample: the average stress of a cell at a stage uses the volume ``fraction × box volume`` of that
 stage (grid cells: their share of the box; labelled cells: their share of the solid volume,
 i.e. uniform porosity), so that the volume-weighted cell stresses add up to the sample stress.
@@ -96,7 +97,7 @@ class UnitCells:
 
 def grid_cells(reference: Snapshot, nx: int, ny: int, nz: int, *,
                kind: str = "grid") -> UnitCells:
-    """An ``nx × ny × nz`` grid of equal boxes over the reference ``box``.
+    """An ``nx × ny × nz`` grid of equal boxes over the reference ``box``, x fastest.
 
     Particles whose centres lie outside the box (they should not) go to the nearest cell and are
     counted in a warning.
@@ -111,11 +112,11 @@ def grid_cells(reference: Snapshot, nx: int, ny: int, nz: int, *,
         log.warning("%s: %d particle centres lie outside the box %s; assigned to the nearest cell",
                     reference.where, int(outside.sum()), reference.box.tolist())
     idx = np.clip(np.floor(rel * shape).astype(np.int64), 0, shape - 1)
-    labels = (idx[:, 0] * ny + idx[:, 1]) * nz + idx[:, 2]
+    labels = idx[:, 0] + nx * (idx[:, 1] + ny * idx[:, 2])
     names, bounds = [], []
-    for ix in range(nx):
+    for iz in range(nz):
         for iy in range(ny):
-            for iz in range(nz):
+            for ix in range(nx):
                 i = np.array([ix, iy, iz])
                 a, b = lo + lengths * i / shape, lo + lengths * (i + 1) / shape
                 bounds.append([a[0], b[0], a[1], b[1], a[2], b[2]])

@@ -12,7 +12,7 @@ Region maps (plain callables; these are the built-in ones):
   into the same ``nx × ny × nz`` grid as the grain-scale sample, and a point belongs to the grid
   cell that holds its element's centre (``by="cell_centre"``, the default, so that an element
   never straddles two regions) or the point itself (``by="point"``). Cell ``k`` is
-  ``(ix * ny + iy) * nz + iz``, the numbering of :func:`granular_ms.micro.cells.grid_cells`;
+  ``ix + nx * (iy + ny * iz)``, the numbering of :func:`granular_ms.micro.cells.grid_cells`;
   octants are the ``2 × 2 × 2`` grid.
 - :class:`NearestCentreMap` — the region whose centre is nearest, the centres given in the
   grain-scale sample's frame and scaled onto the FE box (or taken as they are).
@@ -65,7 +65,7 @@ class GridMap:
         x = np.asarray(query.cell_centres if self.by == "cell_centre" else query.points, float)
         shape = np.array(self.shape, dtype=np.int64)
         idx = np.clip(np.floor((x - lo) / (hi - lo) * shape).astype(np.int64), 0, shape - 1)
-        return (idx[:, 0] * shape[1] + idx[:, 1]) * shape[2] + idx[:, 2]
+        return idx[:, 0] + shape[0] * (idx[:, 1] + shape[1] * idx[:, 2])
 
 
 @dataclasses.dataclass(frozen=True)
