@@ -45,7 +45,6 @@ FORMAT_VERSION = 1
 #: CSV columns, in order. ``s_ij`` are plain tensor components (not Mandel-scaled), Pa.
 CSV_COLUMNS = ("stage", "gamma", "eps_v", "eps_s", "p", "q", "mu", "beta",
                "s_xx", "s_yy", "s_zz", "s_yz", "s_xz", "s_xy")
-_COMPONENTS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 _CURVES = ("gamma", "eps_v", "eps_s", "p", "q", "mu", "beta")
 
 
@@ -208,7 +207,7 @@ class PivHistory:
         """The CSV columns (:data:`CSV_COLUMNS`) as arrays ``(s,)``."""
         out = {"stage": self.stage}
         out.update({name: getattr(self, name) for name in _CURVES})
-        for name, (i, j) in zip(CSV_COLUMNS[8:], _COMPONENTS):
+        for name, (i, j) in zip(CSV_COLUMNS[8:], tensors.MANDEL_PAIRS):
             out[name] = self.stress[:, i, j]
         return out
 
@@ -478,7 +477,7 @@ def read_csv(path: str | os.PathLike) -> PivHistory:
     except json.JSONDecodeError:
         raise PivError(f"PIV csv {path}: the '# meta:' line is not valid JSON") from None
     stress = np.empty((data.shape[0], 3, 3))
-    for c, (i, j) in enumerate(_COMPONENTS):
+    for c, (i, j) in enumerate(tensors.MANDEL_PAIRS):
         stress[:, i, j] = stress[:, j, i] = data[:, 8 + c]
     s = data.shape[0]
     if len(names) > len(CSV_COLUMNS):  # extra columns (e.g. timestep) are kept in meta

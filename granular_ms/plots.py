@@ -15,7 +15,11 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 
-def _figure(width: float, height: float):
+def new_figure(width: float, height: float):
+    """A matplotlib figure of ``width × height`` inches on its own Agg canvas, constrained layout.
+
+    Every figure of the package is made here: no pyplot state, no display, no backend switch.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -38,7 +42,7 @@ def plot_pivs(histories: Mapping[str, object], path: str | os.PathLike, *,
     """
     from granular_ms.atomic import atomic_write
 
-    fig = _figure(10.0, 4.2)
+    fig = new_figure(10.0, 4.2)
     ax_mu, ax_beta = fig.subplots(1, 2, sharex=True)
     cells = [(k, h) for k, h in histories.items() if k != global_key]
     colours = _colours(len(cells))
@@ -86,7 +90,7 @@ def plot_response(curves, path: str | os.PathLike, *, title: str | None = None,
     """
     from granular_ms.atomic import atomic_write
 
-    fig = _figure(10.0, 4.2)
+    fig = new_figure(10.0, 4.2)
     ax_q, ax_v = fig.subplots(1, 2, sharex=True)
     colours = _colours(max(len(curves) - 1, 1))
     for i, (label, es, q, ev) in enumerate(curves):
@@ -124,4 +128,4 @@ def _colours(n: int) -> list:
     return [cmap(v) for v in np.linspace(0.0, 0.95, n)]
 
 
-__all__ = ["plot_pivs", "plot_response"]
+__all__ = ["new_figure", "plot_pivs", "plot_response"]

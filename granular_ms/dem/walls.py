@@ -11,8 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from granular_ms.dem.kernels import WALL_SERVO, WALL_VELOCITY
-
-WALL_NAMES = ("x-", "x+", "y-", "y+", "z-", "z+")
+from granular_ms.micro.snapshot import WALL_NAMES
 
 
 def outward_sign(k: int) -> float:

@@ -12,15 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
-
-
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
+from granular_ms.plots import new_figure
 
 
 def section_direction(a) -> np.ndarray:
@@ -49,7 +41,7 @@ def section(a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def plot_analysis(a, path: str | Path, title: str | None = None) -> Path:
     """Write the four-panel PNG of an analysis."""
-    fig = _figure(15.0, 4.6)
+    fig = new_figure(15.0, 4.6)
     ax_g, ax_b, ax_c, ax_q = fig.subplots(1, 4, width_ratios=[0.8, 0.8, 1.2, 1.2])
     near, s, z = section(a)
     after = min(a.split_stage, a.num_stages)

@@ -76,7 +76,7 @@ def b_matrices(coords: np.ndarray, xi: np.ndarray = GAUSS_POINTS) -> np.ndarray:
     s = 1.0 / np.sqrt(2.0)
     for i in range(3):
         b[:, :, i, :, i] = g[:, :, :, i]
-    for row, (i, j) in zip((3, 4, 5), ((1, 2), (0, 2), (0, 1))):
+    for row, (i, j) in enumerate(tensors.MANDEL_PAIRS[3:], start=3):
         b[:, :, row, :, i] = s * g[:, :, :, j]
         b[:, :, row, :, j] = s * g[:, :, :, i]
     return b.reshape(e, p, 6, 24)

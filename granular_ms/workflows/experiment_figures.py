@@ -13,17 +13,9 @@ import numpy as np
 
 from granular_ms.atomic import atomic_write
 from granular_ms.dic.figures import section
+from granular_ms.plots import new_figure
 
 MARKER = 20.0
-
-
-def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def _map(ax, s, z, values, **kw):
@@ -43,7 +35,7 @@ def plot_stages(a, path) -> Path:
     n = a.num_stages
     cols = min(n, 4)
     rows = int(np.ceil(n / cols))
-    fig = _figure(2.3 * cols + 1.0, 3.6 * rows)
+    fig = new_figure(2.3 * cols + 1.0, 3.6 * rows)
     axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, sharey=True)).ravel()
     vmax = float(np.nanpercentile(a.gamma[-1][near], 99))
     for k in range(1, n + 1):
@@ -64,7 +56,7 @@ def plot_stages(a, path) -> Path:
 def plot_beta(a, path) -> Path:
     """The β map of the first localised increment and the band β curve (Fig. 11)."""
     near, s, z = section(a)
-    fig = _figure(10.5, 4.6)
+    fig = new_figure(10.5, 4.6)
     ax_m, ax_c = fig.subplots(1, 2, width_ratios=[0.7, 1.3])
     k = min(a.split_stage, a.num_stages)
     es = a.eps_s[k - 1]
@@ -99,7 +91,7 @@ def plot_beta(a, path) -> Path:
 def plot_band_maps(a, band: dict, path) -> Path:
     """Accumulated ε_s at a stage, experiment and model side by side (Fig. 13)."""
     near, s, z = section(a)
-    fig = _figure(8.0, 5.0)
+    fig = new_figure(8.0, 5.0)
     axes = fig.subplots(1, 2, sharey=True)
     vmax = float(np.nanpercentile(np.concatenate([band["measured_gamma"][near], band["model_gamma"][near]]), 99))
     for ax, key, title in ((axes[0], "measured_gamma", "experiment (DIC)"),
