@@ -18,7 +18,8 @@ records the window in ``meta["smoothing"]``, which the files carry.
 
 Files: :func:`save_histories` / :func:`load_histories` (one ``.npz`` for many regions) and
 :func:`write_csv` / :func:`read_csv` (one region per CSV, header lines starting ``#`` with units,
-sign convention, μ source, smoothing and the JSON meta; empty fields are undefined values).
+sign convention, μ source, smoothing and the JSON meta; ``nan`` is an undefined value, and an
+empty field, as earlier versions wrote it, reads as one too).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import numpy as np
 
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
+from granular_ms.csvformat import csv_number
 from granular_ms.errors import InputError
 from granular_ms.npzformat import open_npz, save_npz
 
@@ -375,10 +377,6 @@ def load_histories(path: str | os.PathLike) -> dict[str, PivHistory]:
     return out
 
 
-def _fmt(v: float) -> str:
-    return "" if not np.isfinite(v) else repr(float(v))
-
-
 def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None) -> str:
     """The CSV of one history (header, column line, one row per stage).
 
@@ -405,7 +403,7 @@ def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None)
         "# gamma: accumulated sum of the deviatoric strain of each increment; eps_v, eps_s: "
         "invariants of the accumulated strain",
         "# beta: d(eps_v)/d(eps_s) over the increment ending at the stage (Eq. 2.15); "
-        "empty for the first stage; empty = undefined",
+        "nan for the first stage; nan = undefined",
         f"# mu: {mu_line}",
         f"# smoothing: {json.dumps(smoothing) if smoothing else 'none'}",
         "# s_ij: average stress components (plain, not Mandel-scaled)",
@@ -415,7 +413,7 @@ def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None)
     cols = history.columns()
     for k in range(history.num_stages):
         lines.append(",".join([str(int(cols["stage"][k]))]
-                              + [_fmt(cols[c][k]) for c in CSV_COLUMNS[1:]]
+                              + [csv_number(cols[c][k]) for c in CSV_COLUMNS[1:]]
                               + [_fmt_extra(v[k]) for v in extra.values()]))
     return "\n".join(lines) + "\n"
 
@@ -423,7 +421,7 @@ def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None)
 def _fmt_extra(v) -> str:
     if np.issubdtype(np.asarray(v).dtype, np.integer):
         return str(int(v))
-    return _fmt(v)
+    return csv_number(v)
 
 
 def write_csv(path: str | os.PathLike, history: PivHistory,

@@ -267,7 +267,7 @@ def test_cli_writes_the_files_with_the_known_answers(tmp_path, cells, count, cap
     for name in ["global.csv"] + [f"cell_{k}.csv" for k in range(count)]:
         rows = read_rows(out / name)
         assert tuple(rows[0]) == CSV_COLUMNS
-        assert rows[1][0] == "0" and rows[1][CSV_COLUMNS.index("beta")] == ""
+        assert rows[1][0] == "0" and rows[1][CSV_COLUMNS.index("beta")] == "nan"
         data = np.array([[float(v) if v else np.nan for v in r] for r in rows[1:]])
         np.testing.assert_array_equal(data[:, 0], known[:, 0])
         np.testing.assert_allclose(data[:, 6], known[:, 1], rtol=1e-10, atol=1e-12)  # mu

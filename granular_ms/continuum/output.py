@@ -17,6 +17,7 @@ import dolfinx
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
 from granular_ms.continuum import compat
+from granular_ms.csvformat import csv_number
 from granular_ms.errors import ComputationError
 
 
@@ -31,7 +32,7 @@ def write_curves(path: str | Path, records, comm) -> None:
         w = csv.writer(f)
         w.writerow(CURVE_COLUMNS)
         for r in records:
-            w.writerow([r.step] + [repr(float(getattr(r, c))) for c in CURVE_COLUMNS[1:]])
+            w.writerow([r.step] + [csv_number(getattr(r, c)) for c in CURVE_COLUMNS[1:]])
 
     atomic_write(path, rows, text=True)
 

@@ -72,6 +72,7 @@ import numpy as np
 
 from granular_ms import interrupts, tensors
 from granular_ms.atomic import atomic_write
+from granular_ms.csvformat import csv_number
 from granular_ms.dem.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from granular_ms.dem.engine import Engine, stable_time_step
 from granular_ms.dem.packing import RadiusDistribution, loose_packing
@@ -188,6 +189,17 @@ HISTORY_COLUMNS = (
 
 
 PHASES = ("compaction", "friction", "shear", "done")
+
+
+def write_history(path: str | Path, rows) -> Path:
+    """Write ``history.csv``: the :data:`HISTORY_COLUMNS` of each row, floats as
+    :func:`~granular_ms.csvformat.csv_number` writes them (NaN as ``nan``)."""
+    def write(fh):
+        w = csv.DictWriter(fh, fieldnames=HISTORY_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: csv_number(v) if isinstance(v, float) else v for k, v in row.items()})
+    return atomic_write(path, write, text=True)
 
 
 def unstable_packing(engine: Engine) -> str | None:
@@ -570,12 +582,7 @@ class TriaxialRun:
         log.debug("checkpoint at step %d (%s)", self.engine.step_count, self.phase)
 
     def _write_history(self) -> None:
-        def write(fh):
-            w = csv.DictWriter(fh, fieldnames=HISTORY_COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            for row in self.history:
-                w.writerow(row)
-        atomic_write(self.out / HISTORY, write, text=True)
+        write_history(self.out / HISTORY, self.history)
 
     def _summary(self) -> dict:
         eng, cfg = self.engine, self.config
@@ -638,4 +645,4 @@ def run_dem_triaxial(config: TriaxialConfig | None = None, out: str | Path | Non
 
 
 __all__ = ["HISTORY_COLUMNS", "MIN_COORDINATION", "TriaxialConfig", "TriaxialRun", "run_dem_triaxial",
-           "unstable_packing"]
+           "unstable_packing", "write_history"]

@@ -24,15 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
+from granular_ms.csvformat import csv_number as _num
 
 ELEMENT_COLUMNS = ("x", "y", "z", "eps_v", "eps_s", "beta", "in_band", "element", "gamma",
                    "eps_v_total")
 BAND_COLUMNS = ("stage", "eps_s_global", "beta_band", "beta_outside")
-
-
-def _num(v) -> str:
-    v = float(v)
-    return repr(v) if np.isfinite(v) else "nan"
 
 
 def _write_rows(path: Path, columns, rows) -> Path:

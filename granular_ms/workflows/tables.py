@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.atomic import atomic_write
+from granular_ms.csvformat import csv_number
 
 
 def write_table(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
-    """Write equal-length columns (name → ``(m,)`` values) as CSV, atomically; NaN is empty."""
+    """Write equal-length columns (name → ``(m,)`` values) as CSV, atomically; NaN is ``nan``."""
     names = list(columns)
     arrays = [np.asarray(columns[n], float).reshape(-1) for n in names]
     if len({a.size for a in arrays}) > 1:
@@ -22,7 +23,7 @@ def write_table(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
         w = csv.writer(fh)
         w.writerow(names)
         for row in zip(*arrays):
-            w.writerow(["" if not np.isfinite(v) else repr(float(v)) for v in row])
+            w.writerow([csv_number(v) for v in row])
     return atomic_write(path, body, text=True)
 
 
