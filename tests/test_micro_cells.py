@@ -12,7 +12,8 @@ from granular_ms.micro.cells import (
     octants,
     read_labels,
 )
-from granular_ms.micro.synthetic import cubic_lattice, random_packing
+
+from synthetic_snapshots import cubic_lattice, random_packing
 
 
 def test_octants_of_a_lattice_hold_equal_counts_and_named_by_side():

@@ -6,7 +6,8 @@ import pytest
 from granular_ms.micro.cells import CellError, octants
 from granular_ms.micro.history import GLOBAL, piv_histories
 from granular_ms.micro.snapshot import SnapshotError
-from granular_ms.micro.synthetic import affine_snapshot, cubic_lattice, random_packing
+
+from synthetic_snapshots import affine_snapshot, cubic_lattice, random_packing
 
 
 def lattice_sequence(stages=5):

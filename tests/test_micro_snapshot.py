@@ -16,7 +16,8 @@ from granular_ms.micro.snapshot import (
     save_snapshot,
     save_snapshots,
 )
-from granular_ms.micro.synthetic import cubic_lattice
+
+from synthetic_snapshots import cubic_lattice
 
 
 def lattice(**kw):

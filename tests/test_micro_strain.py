@@ -9,7 +9,8 @@ from granular_ms.micro.averaging import Averager
 from granular_ms.micro.cells import grid_cells, octants
 from granular_ms.micro.snapshot import Snapshot
 from granular_ms.micro.strain import convex_hull
-from granular_ms.micro.synthetic import affine_snapshot, random_packing
+
+from synthetic_snapshots import affine_snapshot, random_packing
 
 
 def sym(h):

@@ -12,7 +12,8 @@ from granular_ms.micro.stress import (
     particle_moments,
     wall_normal_stress,
 )
-from granular_ms.micro.synthetic import cubic_lattice, random_packing
+
+from synthetic_snapshots import cubic_lattice, random_packing
 
 
 def uniaxial_columns(n=4, r=0.5e-3, force=2.0):

@@ -16,9 +16,10 @@ import pytest
 from granular_ms import tomlfile
 from granular_ms.cli import main
 from granular_ms.errors import InputError
-from granular_ms.micro.synthetic import cubic_lattice
 from granular_ms.micro.upscale import UpscaleOptions, cell_histories, hold_elastic_range, linear_part
 from granular_ms.pivs import read_csv
+
+from synthetic_snapshots import cubic_lattice
 
 #: q of the stages, kPa: linear up to stage 3 at 0.6 of the peak (q <= 84 kPa), then hardening
 Q_KPA = (0.0, 30.0, 60.0, 80.0, 110.0, 130.0, 140.0)

@@ -8,7 +8,6 @@ import pytest
 from granular_ms import tensors
 from granular_ms.cli import main
 from granular_ms.micro.snapshot import save_snapshot, save_snapshots
-from granular_ms.micro.synthetic import affine_snapshot, cubic_lattice, random_packing
 from granular_ms.pivs import (
     CSV_COLUMNS,
     ElasticConstants,
@@ -20,6 +19,8 @@ from granular_ms.pivs import (
     save_histories,
     write_csv,
 )
+
+from synthetic_snapshots import affine_snapshot, cubic_lattice, random_packing
 
 #: Unit deviatoric strain direction of a triaxial compression (ε_s = 1, z axial).
 D_STRAIN = np.diag([0.5, 0.5, -1.0])

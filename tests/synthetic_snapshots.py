@@ -1,4 +1,4 @@
-"""Manufactured snapshots whose averages are known exactly (for tests, demos and checks).
+"""Manufactured snapshots whose averages are known exactly (test data, not part of the package).
 
 - :func:`cubic_lattice` — a simple cubic lattice of equal spheres in a box of six walls,
   stretched affinely by ``diag(1 + e)`` and loaded by contact forces that give the average
@@ -76,7 +76,7 @@ def cubic_lattice(shape: tuple[int, int, int] = (4, 4, 4), radius: float = 1e-3,
         contact_is_wall=np.concatenate(walls), contact_forces=np.concatenate(forces),
         contact_points=np.concatenate(points), branch_vectors=np.concatenate(branches),
         wall_forces=wall_forces,
-        meta={"source": "granular_ms.micro.synthetic.cubic_lattice", "stress": stress.tolist(),
+        meta={"source": "tests/synthetic_snapshots.py: cubic_lattice", "stress": stress.tolist(),
               "stretch": e.tolist()},
     )
 
@@ -108,7 +108,7 @@ def random_packing(count: int = 200, box: tuple[float, ...] = (0, 1, 0, 1, 0, 1)
                          f"{max_tries} tries; use a bigger box or smaller radii")
     return Snapshot(stage=0, ids=np.arange(count, dtype=np.int64), positions=pos, radii=radii,
                     displacements=np.zeros((count, 3)), box=box,
-                    meta={"source": "granular_ms.micro.synthetic.random_packing", "seed": seed})
+                    meta={"source": "tests/synthetic_snapshots.py: random_packing", "seed": seed})
 
 
 def affine_snapshot(reference: Snapshot, gradient: np.ndarray, stage: int) -> Snapshot:
