@@ -18,7 +18,8 @@ records the window in ``meta["smoothing"]``, which the files carry.
 
 Files: :func:`save_histories` / :func:`load_histories` (one ``.npz`` for many regions) and
 :func:`write_csv` / :func:`read_csv` (one region per CSV, header lines starting ``#`` with units,
-sign convention, μ source, smoothing and the JSON meta; empty fields are undefined values).
+sign convention, μ source, smoothing and the JSON meta; ``nan`` is an undefined value, and an
+empty field, as earlier versions wrote it, reads as one too).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import numpy as np
 
 from granular_ms import tensors
 from granular_ms.atomic import atomic_write
+from granular_ms.csvformat import csv_number
 from granular_ms.errors import InputError
 from granular_ms.npzformat import open_npz, save_npz
 
@@ -45,7 +47,6 @@ FORMAT_VERSION = 1
 #: CSV columns, in order. ``s_ij`` are plain tensor components (not Mandel-scaled), Pa.
 CSV_COLUMNS = ("stage", "gamma", "eps_v", "eps_s", "p", "q", "mu", "beta",
                "s_xx", "s_yy", "s_zz", "s_yz", "s_xz", "s_xy")
-_COMPONENTS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))
 _CURVES = ("gamma", "eps_v", "eps_s", "p", "q", "mu", "beta")
 
 
@@ -208,7 +209,7 @@ class PivHistory:
         """The CSV columns (:data:`CSV_COLUMNS`) as arrays ``(s,)``."""
         out = {"stage": self.stage}
         out.update({name: getattr(self, name) for name in _CURVES})
-        for name, (i, j) in zip(CSV_COLUMNS[8:], _COMPONENTS):
+        for name, (i, j) in zip(CSV_COLUMNS[8:], tensors.MANDEL_PAIRS):
             out[name] = self.stress[:, i, j]
         return out
 
@@ -376,10 +377,6 @@ def load_histories(path: str | os.PathLike) -> dict[str, PivHistory]:
     return out
 
 
-def _fmt(v: float) -> str:
-    return "" if not np.isfinite(v) else repr(float(v))
-
-
 def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None) -> str:
     """The CSV of one history (header, column line, one row per stage).
 
@@ -406,7 +403,7 @@ def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None)
         "# gamma: accumulated sum of the deviatoric strain of each increment; eps_v, eps_s: "
         "invariants of the accumulated strain",
         "# beta: d(eps_v)/d(eps_s) over the increment ending at the stage (Eq. 2.15); "
-        "empty for the first stage; empty = undefined",
+        "nan for the first stage; nan = undefined",
         f"# mu: {mu_line}",
         f"# smoothing: {json.dumps(smoothing) if smoothing else 'none'}",
         "# s_ij: average stress components (plain, not Mandel-scaled)",
@@ -416,7 +413,7 @@ def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None)
     cols = history.columns()
     for k in range(history.num_stages):
         lines.append(",".join([str(int(cols["stage"][k]))]
-                              + [_fmt(cols[c][k]) for c in CSV_COLUMNS[1:]]
+                              + [csv_number(cols[c][k]) for c in CSV_COLUMNS[1:]]
                               + [_fmt_extra(v[k]) for v in extra.values()]))
     return "\n".join(lines) + "\n"
 
@@ -424,7 +421,7 @@ def csv_text(history: PivHistory, extra: Mapping[str, np.ndarray] | None = None)
 def _fmt_extra(v) -> str:
     if np.issubdtype(np.asarray(v).dtype, np.integer):
         return str(int(v))
-    return _fmt(v)
+    return csv_number(v)
 
 
 def write_csv(path: str | os.PathLike, history: PivHistory,
@@ -478,7 +475,7 @@ def read_csv(path: str | os.PathLike) -> PivHistory:
     except json.JSONDecodeError:
         raise PivError(f"PIV csv {path}: the '# meta:' line is not valid JSON") from None
     stress = np.empty((data.shape[0], 3, 3))
-    for c, (i, j) in enumerate(_COMPONENTS):
+    for c, (i, j) in enumerate(tensors.MANDEL_PAIRS):
         stress[:, i, j] = stress[:, j, i] = data[:, 8 + c]
     s = data.shape[0]
     if len(names) > len(CSV_COLUMNS):  # extra columns (e.g. timestep) are kept in meta

@@ -8,7 +8,6 @@ import pytest
 from granular_ms import tensors
 from granular_ms.cli import main
 from granular_ms.micro.snapshot import save_snapshot, save_snapshots
-from granular_ms.micro.synthetic import affine_snapshot, cubic_lattice, random_packing
 from granular_ms.pivs import (
     CSV_COLUMNS,
     ElasticConstants,
@@ -20,6 +19,8 @@ from granular_ms.pivs import (
     save_histories,
     write_csv,
 )
+
+from synthetic_snapshots import affine_snapshot, cubic_lattice, random_packing
 
 #: Unit deviatoric strain direction of a triaxial compression (ε_s = 1, z axial).
 D_STRAIN = np.diag([0.5, 0.5, -1.0])
@@ -267,7 +268,7 @@ def test_cli_writes_the_files_with_the_known_answers(tmp_path, cells, count, cap
     for name in ["global.csv"] + [f"cell_{k}.csv" for k in range(count)]:
         rows = read_rows(out / name)
         assert tuple(rows[0]) == CSV_COLUMNS
-        assert rows[1][0] == "0" and rows[1][CSV_COLUMNS.index("beta")] == ""
+        assert rows[1][0] == "0" and rows[1][CSV_COLUMNS.index("beta")] == "nan"
         data = np.array([[float(v) if v else np.nan for v in r] for r in rows[1:]])
         np.testing.assert_array_equal(data[:, 0], known[:, 0])
         np.testing.assert_allclose(data[:, 6], known[:, 1], rtol=1e-10, atol=1e-12)  # mu

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-import dolfinx  # noqa: E402,F401
+import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 
-from granular_ms import config, providers  # noqa: E402
-from granular_ms.continuum import meshes  # noqa: E402
-from granular_ms.continuum.triaxial import TriaxialSolver  # noqa: E402
-from granular_ms.settings import Loading, Material, SolverOptions  # noqa: E402
-from granular_ms.micro import load_snapshots, piv_histories  # noqa: E402
-from granular_ms.multiscale import run_triaxial  # noqa: E402
+from granular_ms import config, providers
+from granular_ms.continuum import meshes
+from granular_ms.continuum.triaxial import TriaxialSolver
+from granular_ms.settings import Loading, Material, SolverOptions
+from granular_ms.micro import load_snapshots, piv_histories
+from granular_ms.multiscale import run_continuum_triaxial
 
 DEM = {"n_particles": 200, "axial_strain": 0.03, "snapshot_spacing": 0.005,
        "inertial_number": 5e-3, "seed": 2, "block_steps": 500}
@@ -41,7 +41,7 @@ class Recorder:
 def expected_octant(centres, bounds):
     mid = 0.5 * (bounds[0] + bounds[1])
     i = (centres > mid).astype(int)
-    return (i[:, 0] * 2 + i[:, 1]) * 2 + i[:, 2]
+    return i[:, 0] + 2 * (i[:, 1] + 2 * i[:, 2])  # x fastest, as micro.cells.grid_cells
 
 
 def solve_on_bricks(field, confining, steps=4, axial_strain=0.02, shear_modulus=2e7):
@@ -115,7 +115,7 @@ def test_dem_provider_through_a_run_configuration(dem_run, shared_tmp):
                      "cells": "octants", "mapping": "nearest"},
         "output": {"dir": str(shared_tmp / "out"), "xdmf": False},
     })
-    summary = run_triaxial(cfg)
+    summary = run_continuum_triaxial(cfg)
     assert summary["steps"] == 2 and summary["provider"]["name"] == "dem"
 
 

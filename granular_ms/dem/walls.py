@@ -11,12 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from granular_ms.dem.kernels import WALL_SERVO, WALL_VELOCITY
-
-WALL_NAMES = ("x-", "x+", "y-", "y+", "z-", "z+")
-
-
-def wall_axis(k: int) -> int:
-    return k // 2
+from granular_ms.micro.snapshot import WALL_NAMES
 
 
 def outward_sign(k: int) -> float:
@@ -62,7 +57,6 @@ __all__ = [
     "box_lengths",
     "outward_sign",
     "wall_areas",
-    "wall_axis",
     "wall_pushes",
     "wall_stress",
 ]
