@@ -33,7 +33,8 @@ class HotElements:
             raise InputError(f"[provider] hot = {self.rule!r}; expected one of {', '.join(RULES)}")
         if self.rule == "region":
             if self.region is None:
-                raise InputError("[provider] hot = \"region\" needs 'region' = [[xmin, ymin, zmin], [xmax, ymax, zmax]] (m)")
+                raise InputError("[provider] hot = \"region\" needs "
+                                 "'region' = [[xmin, ymin, zmin], [xmax, ymax, zmax]] (m)")
             self.region = np.asarray(self.region, dtype=float)
             if self.region.shape != (2, 3) or not np.all(self.region[1] >= self.region[0]):
                 raise InputError("[provider] region: expected [[xmin, ymin, zmin], [xmax, ymax, zmax]] with max >= min")
