@@ -17,9 +17,7 @@ The DEM runs on rank 0 and is cached in ``OUT/dem``: a second run only redoes th
 the continuum (seconds). ``granular-ms demo dem-multiscale`` is the same job.
 """
 
-import argparse
-
-from granular_ms.commands.demo import add_dem_arguments, dem_demo, report_dem
+from granular_ms.commands.demo import add_dem_arguments, dem_demo, report_dem, run_script, script_main
 
 #: The reduced case of the test: 300 spheres to 0.02 axial strain, faster shearing.
 REDUCED = {"particles": 300, "axial_strain": 0.02, "inertial_number": 5e-3, "block_steps": 500}
@@ -30,27 +28,8 @@ PINNED = {"8": {"relative_l2_q": 0.0482, "peak_q_multiscale": 235.8e3},
 
 
 def main(argv=None) -> dict:
-    from mpi4py import MPI
-
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    add_dem_arguments(parser, out_default="results/dem_multiscale")
-    parser.add_argument("--reduced", action="store_true", help=f"the small test case {REDUCED}")
-    args = parser.parse_args(argv)
-    if args.reduced:
-        vars(args).update(REDUCED)
-    summary = dem_demo(args)
-    if MPI.COMM_WORLD.rank == 0:
-        report_dem(summary, args.out)
-    return summary
+    return script_main(__doc__, add_dem_arguments, dem_demo, report_dem, REDUCED, "results/dem_multiscale", argv)
 
 
 if __name__ == "__main__":
-    import logging
-    import sys
-
-    from granular_ms.cli import guarded
-
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
-    # errors as the command line reports them: one line, every rank ending
-    sys.exit(guarded("demo dem-multiscale", lambda: main() and 0))
+    run_script("demo dem-multiscale", main)

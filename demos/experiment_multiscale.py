@@ -16,9 +16,8 @@ predicted q(ε_s) and ε_s map are compared with the experiment's.
 ``granular-ms demo experiment-multiscale`` is the same job.
 """
 
-import argparse
-
-from granular_ms.commands.demo import add_experiment_arguments, experiment_demo, report_experiment
+from granular_ms.commands.demo import (add_experiment_arguments, experiment_demo, report_experiment, run_script,
+                                       script_main)
 
 #: The reduced case of the test: a coarse mesh, one load step per DIC stage.
 REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
@@ -35,27 +34,9 @@ PINNED = {
 
 
 def main(argv=None) -> dict:
-    from mpi4py import MPI
-
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    add_experiment_arguments(parser, out_default="results/experiment_multiscale")
-    parser.add_argument("--reduced", action="store_true", help=f"the coarse test case {REDUCED}")
-    args = parser.parse_args(argv)
-    if args.reduced:
-        vars(args).update(REDUCED)
-    summary = experiment_demo(args)
-    if MPI.COMM_WORLD.rank == 0:
-        report_experiment(summary, args.out)
-    return summary
+    return script_main(__doc__, add_experiment_arguments, experiment_demo, report_experiment, REDUCED,
+                       "results/experiment_multiscale", argv)
 
 
 if __name__ == "__main__":
-    import logging
-    import sys
-
-    from granular_ms.cli import guarded
-
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
-    # errors as the command line reports them: one line, every rank ending
-    sys.exit(guarded("demo experiment-multiscale", lambda: main() and 0))
+    run_script("demo experiment-multiscale", main)

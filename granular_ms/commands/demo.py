@@ -262,6 +262,36 @@ def _plain(x):
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
 
 
+def script_main(doc: str, add_arguments, run, report, reduced: dict, out_default: str, argv=None) -> dict:
+    """The ``main`` of a demo script: the command's options, ``--reduced`` (the case the tests
+    pin, ``reduced``), the run, and the report printed by rank 0; returns the summary."""
+    from mpi4py import MPI
+
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    add_arguments(parser, out_default=out_default)
+    parser.add_argument("--reduced", action="store_true", help=f"the reduced test case {reduced}")
+    args = parser.parse_args(argv)
+    if args.reduced:
+        vars(args).update(reduced)
+    summary = run(args)
+    if MPI.COMM_WORLD.rank == 0:
+        report(summary, args.out)
+    return summary
+
+
+def run_script(name: str, main) -> None:
+    """Run a demo script's ``main`` as the command ``name`` runs: INFO logging (the continuum's
+    per-step lines left out), errors reported as the command line does (one line, every rank
+    ending), the exit status."""
+    import sys
+
+    from granular_ms.cli import guarded
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
+    sys.exit(guarded(name, lambda: main() and 0))
+
+
 def register(sub) -> None:
     p = sub.add_parser("demo", help="the paper's two multiscale computations, end to end",
                        description="The paper's two multiscale computations, end to end: "
