@@ -16,6 +16,8 @@
 #   DEBIAN_MIRROR           if set, apt uses this mirror (e.g. http://deb.debian.org/debian) for
 #                           the release and its -updates suite
 #   DEBIAN_SECURITY_MIRROR  if set with DEBIAN_MIRROR, the mirror of the -security suite
+#   EXTRA_CA_CERTS          PEM certificates pip trusts while the project is installed (a
+#                           network whose proxy inspects TLS); the image does not keep them
 ARG BASE=debian:trixie-slim
 FROM ${BASE}
 
@@ -74,8 +76,15 @@ RUN set -eu; \
 # The project, installed by the same script into /opt/granular-ms/.venv; its modules are
 # compiled here, since the tree is read-only for the user who runs the image.
 COPY . .
+ARG EXTRA_CA_CERTS=
 RUN set -eu; \
+    if [ -n "$EXTRA_CA_CERTS" ]; then \
+      bundle=/tmp/pip-ca-bundle.crt; \
+      { cat /etc/ssl/certs/ca-certificates.crt; printf '%s\n' "$EXTRA_CA_CERTS"; } > "$bundle"; \
+      export PIP_CERT="$bundle"; \
+    fi; \
     scripts/setup; \
+    rm -f /tmp/pip-ca-bundle.crt; \
     .venv/bin/python -m compileall -q granular_ms demos benchmarks tests; \
     rm -rf /root/.cache .cache
 
