@@ -50,6 +50,131 @@ C_STEPS = 1
 N_COUNTERS = 2
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def pair_contact(dt_spring, p, i, j, d0, d1, d2, e0, e1, e2, vel, omega, radius, mass, spring,
+                 pair_force, force, torque, kn, kt, mu, cn_fac, ct_fac):
+    """The contact law of one sphere pair ``p = (i, j)``; returns True if they touch.
+
+    ``d = (d0, d1, d2)`` is the branch vector from the centre of ``i`` to that of ``j`` (m)
+    (an image of ``j`` in a periodic cell), ``e = (e0, e1, e2)`` a velocity added to the
+    relative velocity of ``j`` with respect to ``i`` (m/s: zero between walls, the affine
+    ``L d`` in a periodic cell, where ``vel`` holds the fluctuations). Writes the total force on
+    ``i`` to ``pair_force[p]``, adds it (and its opposite on ``j``) to ``force``, adds the
+    torques to ``torque`` and updates the tangential spring ``spring[p]`` (see
+    :func:`compute_forces`). An open pair forgets its spring and leaves ``pair_force[p]``.
+    ``cn_fac = 2 ζ_n sqrt(k_n)``, ``ct_fac = 2 ζ_t sqrt(k_t)``.
+    """
+    rs = radius[i] + radius[j]
+    dist2 = d0 * d0 + d1 * d1 + d2 * d2
+    if dist2 >= rs * rs:  # open: forget the spring (pair_force is read only for contacts)
+        if spring[p, 0] != 0.0 or spring[p, 1] != 0.0 or spring[p, 2] != 0.0:
+            spring[p, 0] = 0.0
+            spring[p, 1] = 0.0
+            spring[p, 2] = 0.0
+        return False
+    dist = math.sqrt(dist2)
+    n0 = d0 / dist
+    n1 = d1 / dist
+    n2 = d2 / dist
+    delta = rs - dist
+    li = radius[i] - 0.5 * delta
+    lj = radius[j] - 0.5 * delta
+    # ω × n for both spheres
+    wi0 = omega[i, 1] * n2 - omega[i, 2] * n1
+    wi1 = omega[i, 2] * n0 - omega[i, 0] * n2
+    wi2 = omega[i, 0] * n1 - omega[i, 1] * n0
+    wj0 = omega[j, 1] * n2 - omega[j, 2] * n1
+    wj1 = omega[j, 2] * n0 - omega[j, 0] * n2
+    wj2 = omega[j, 0] * n1 - omega[j, 1] * n0
+    # velocity of j's material point minus i's at the contact point (lever -lj n, +li n)
+    vr0 = vel[j, 0] - lj * wj0 - vel[i, 0] - li * wi0 + e0
+    vr1 = vel[j, 1] - lj * wj1 - vel[i, 1] - li * wi1 + e1
+    vr2 = vel[j, 2] - lj * wj2 - vel[i, 2] - li * wi2 + e2
+    vn = vr0 * n0 + vr1 * n1 + vr2 * n2  # > 0 separating
+    vt0 = vr0 - vn * n0
+    vt1 = vr1 - vn * n1
+    vt2 = vr2 - vn * n2
+    sqm = math.sqrt(mass[i] * mass[j] / (mass[i] + mass[j]))  # sqrt of the reduced mass
+    fn = kn * delta - cn_fac * sqm * vn  # repulsive magnitude
+    # Tangential spring: carry into the current contact frame (tilt by projection,
+    # twist by the mean spin about n), keeping its magnitude, then increment.
+    s0 = spring[p, 0]
+    s1 = spring[p, 1]
+    s2 = spring[p, 2]
+    mag2 = s0 * s0 + s1 * s1 + s2 * s2
+    if mag2 > 0.0:
+        sn = s0 * n0 + s1 * n1 + s2 * n2
+        s0 -= sn * n0
+        s1 -= sn * n1
+        s2 -= sn * n2
+        th = 0.5 * ((omega[i, 0] + omega[j, 0]) * n0 + (omega[i, 1] + omega[j, 1]) * n1
+                    + (omega[i, 2] + omega[j, 2]) * n2) * dt_spring
+        if th != 0.0:
+            if abs(th) < 1e-4:  # series exact to round-off, cheaper than cos/sin
+                t2 = th * th
+                c = 1.0 - 0.5 * t2
+                s = th * (1.0 - t2 / 6.0)
+            else:
+                c = math.cos(th)
+                s = math.sin(th)
+            x0 = n1 * s2 - n2 * s1
+            x1 = n2 * s0 - n0 * s2
+            x2 = n0 * s1 - n1 * s0
+            s0, s1, s2 = c * s0 + s * x0, c * s1 + s * x1, c * s2 + s * x2
+        new2 = s0 * s0 + s1 * s1 + s2 * s2
+        if new2 > 0.0:
+            sc = math.sqrt(mag2 / new2)
+            s0 *= sc
+            s1 *= sc
+            s2 *= sc
+    s0 += vt0 * dt_spring
+    s1 += vt1 * dt_spring
+    s2 += vt2 * dt_spring
+    ct = ct_fac * sqm
+    ft0 = kt * s0 + ct * vt0
+    ft1 = kt * s1 + ct * vt1
+    ft2 = kt * s2 + ct * vt2
+    ft2n = ft0 * ft0 + ft1 * ft1 + ft2 * ft2
+    fmax = mu * fn if fn > 0.0 else 0.0
+    if ft2n > fmax * fmax:  # sliding: force on the cone, spring consistent, no dashpot
+        if ft2n > 0.0:
+            sc = fmax / math.sqrt(ft2n)
+        else:
+            sc = 0.0
+        ft0 *= sc
+        ft1 *= sc
+        ft2 *= sc
+        s0 = ft0 / kt
+        s1 = ft1 / kt
+        s2 = ft2 / kt
+    spring[p, 0] = s0
+    spring[p, 1] = s1
+    spring[p, 2] = s2
+    f0 = -fn * n0 + ft0
+    f1 = -fn * n1 + ft1
+    f2 = -fn * n2 + ft2
+    pair_force[p, 0] = f0
+    pair_force[p, 1] = f1
+    pair_force[p, 2] = f2
+    force[i, 0] += f0
+    force[i, 1] += f1
+    force[i, 2] += f2
+    force[j, 0] -= f0
+    force[j, 1] -= f1
+    force[j, 2] -= f2
+    # torque on i: (li n) × ft; on j: (-lj n) × (-ft) = lj n × ft
+    t0 = n1 * ft2 - n2 * ft1
+    t1 = n2 * ft0 - n0 * ft2
+    t2 = n0 * ft1 - n1 * ft0
+    torque[i, 0] += li * t0
+    torque[i, 1] += li * t1
+    torque[i, 2] += li * t2
+    torque[j, 0] += lj * t0
+    torque[j, 1] += lj * t1
+    torque[j, 2] += lj * t2
+    return True
+
+
 @njit(cache=True, error_model="numpy")
 def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spring, pair_force,
                    wall_pos, wall_vel, wall_fn, wall_force, wall_nc, force, torque, prm):
@@ -78,114 +203,8 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
         d0 = pos[j, 0] - pos[i, 0]
         d1 = pos[j, 1] - pos[i, 1]
         d2 = pos[j, 2] - pos[i, 2]
-        rs = radius[i] + radius[j]
-        dist2 = d0 * d0 + d1 * d1 + d2 * d2
-        if dist2 >= rs * rs:  # open: forget the spring (pair_force is read only for contacts)
-            if spring[p, 0] != 0.0 or spring[p, 1] != 0.0 or spring[p, 2] != 0.0:
-                spring[p, 0] = 0.0
-                spring[p, 1] = 0.0
-                spring[p, 2] = 0.0
-            continue
-        dist = math.sqrt(dist2)
-        n0 = d0 / dist
-        n1 = d1 / dist
-        n2 = d2 / dist
-        delta = rs - dist
-        li = radius[i] - 0.5 * delta
-        lj = radius[j] - 0.5 * delta
-        # ω × n for both spheres
-        wi0 = omega[i, 1] * n2 - omega[i, 2] * n1
-        wi1 = omega[i, 2] * n0 - omega[i, 0] * n2
-        wi2 = omega[i, 0] * n1 - omega[i, 1] * n0
-        wj0 = omega[j, 1] * n2 - omega[j, 2] * n1
-        wj1 = omega[j, 2] * n0 - omega[j, 0] * n2
-        wj2 = omega[j, 0] * n1 - omega[j, 1] * n0
-        # velocity of j's material point minus i's at the contact point (lever -lj n, +li n)
-        vr0 = vel[j, 0] - lj * wj0 - vel[i, 0] - li * wi0
-        vr1 = vel[j, 1] - lj * wj1 - vel[i, 1] - li * wi1
-        vr2 = vel[j, 2] - lj * wj2 - vel[i, 2] - li * wi2
-        vn = vr0 * n0 + vr1 * n1 + vr2 * n2  # > 0 separating
-        vt0 = vr0 - vn * n0
-        vt1 = vr1 - vn * n1
-        vt2 = vr2 - vn * n2
-        sqm = math.sqrt(mass[i] * mass[j] / (mass[i] + mass[j]))  # sqrt of the reduced mass
-        fn = kn * delta - cn_fac * sqm * vn  # repulsive magnitude
-        # Tangential spring: carry into the current contact frame (tilt by projection,
-        # twist by the mean spin about n), keeping its magnitude, then increment.
-        s0 = spring[p, 0]
-        s1 = spring[p, 1]
-        s2 = spring[p, 2]
-        mag2 = s0 * s0 + s1 * s1 + s2 * s2
-        if mag2 > 0.0:
-            sn = s0 * n0 + s1 * n1 + s2 * n2
-            s0 -= sn * n0
-            s1 -= sn * n1
-            s2 -= sn * n2
-            th = 0.5 * ((omega[i, 0] + omega[j, 0]) * n0 + (omega[i, 1] + omega[j, 1]) * n1
-                        + (omega[i, 2] + omega[j, 2]) * n2) * dt_spring
-            if th != 0.0:
-                if abs(th) < 1e-4:  # series exact to round-off, cheaper than cos/sin
-                    t2 = th * th
-                    c = 1.0 - 0.5 * t2
-                    s = th * (1.0 - t2 / 6.0)
-                else:
-                    c = math.cos(th)
-                    s = math.sin(th)
-                x0 = n1 * s2 - n2 * s1
-                x1 = n2 * s0 - n0 * s2
-                x2 = n0 * s1 - n1 * s0
-                s0, s1, s2 = c * s0 + s * x0, c * s1 + s * x1, c * s2 + s * x2
-            new2 = s0 * s0 + s1 * s1 + s2 * s2
-            if new2 > 0.0:
-                sc = math.sqrt(mag2 / new2)
-                s0 *= sc
-                s1 *= sc
-                s2 *= sc
-        s0 += vt0 * dt_spring
-        s1 += vt1 * dt_spring
-        s2 += vt2 * dt_spring
-        ct = ct_fac * sqm
-        ft0 = kt * s0 + ct * vt0
-        ft1 = kt * s1 + ct * vt1
-        ft2 = kt * s2 + ct * vt2
-        ft2n = ft0 * ft0 + ft1 * ft1 + ft2 * ft2
-        fmax = mu * fn if fn > 0.0 else 0.0
-        if ft2n > fmax * fmax:  # sliding: force on the cone, spring consistent, no dashpot
-            if ft2n > 0.0:
-                sc = fmax / math.sqrt(ft2n)
-            else:
-                sc = 0.0
-            ft0 *= sc
-            ft1 *= sc
-            ft2 *= sc
-            s0 = ft0 / kt
-            s1 = ft1 / kt
-            s2 = ft2 / kt
-        spring[p, 0] = s0
-        spring[p, 1] = s1
-        spring[p, 2] = s2
-        f0 = -fn * n0 + ft0
-        f1 = -fn * n1 + ft1
-        f2 = -fn * n2 + ft2
-        pair_force[p, 0] = f0
-        pair_force[p, 1] = f1
-        pair_force[p, 2] = f2
-        force[i, 0] += f0
-        force[i, 1] += f1
-        force[i, 2] += f2
-        force[j, 0] -= f0
-        force[j, 1] -= f1
-        force[j, 2] -= f2
-        # torque on i: (li n) × ft; on j: (-lj n) × (-ft) = lj n × ft
-        t0 = n1 * ft2 - n2 * ft1
-        t1 = n2 * ft0 - n0 * ft2
-        t2 = n0 * ft1 - n1 * ft0
-        torque[i, 0] += li * t0
-        torque[i, 1] += li * t1
-        torque[i, 2] += li * t2
-        torque[j, 0] += lj * t0
-        torque[j, 1] += lj * t1
-        torque[j, 2] += lj * t2
+        pair_contact(dt_spring, p, i, j, d0, d1, d2, 0.0, 0.0, 0.0, vel, omega, radius, mass,
+                     spring, pair_force, force, torque, kn, kt, mu, cn_fac, ct_fac)
 
     for k in range(6):
         wall_nc[k] = 0
@@ -364,6 +383,7 @@ __all__ = [
     "WALL_SERVO",
     "WALL_VELOCITY",
     "compute_forces",
+    "pair_contact",
     "run_block",
     "servo",
     "wall_push",
