@@ -342,7 +342,8 @@ class PeriodicCell:
         if not p < 0:
             return float("nan")
         d = 2.0 * float(self.radius.mean()) if d50 is None else d50
-        rate = float(np.abs(np.linalg.eigvalsh(0.5 * (self.velocity_gradient + self.velocity_gradient.T))).max())
+        L = self.velocity_gradient
+        rate = float(np.abs(np.linalg.eigvalsh(0.5 * (L + L.T))).max())
         return rate * d * math.sqrt(self.density / -p)
 
     # ------------------------------------------------------------------ state

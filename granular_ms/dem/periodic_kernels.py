@@ -50,7 +50,8 @@ import math
 import numpy as np
 from numba import njit
 
-from granular_ms.dem.kernels import P_ALPHA, P_DT, P_KN, P_KT, P_MU, P_SKIN, P_ZN, P_ZT, _local_damping, pair_contact
+from granular_ms.dem.kernels import (P_ALPHA, P_DT, P_KN, P_KT, P_MU, P_SKIN, P_ZN, P_ZT, _local_damping,
+                                     pair_contact)
 
 # Servo vector slots.
 S_RATE_V = 0  #: current volumetric strain rate tr L (1/s)
@@ -487,8 +488,9 @@ def run_periodic_block(nsteps, s, vel, omega, force, torque, radius, mass, inv_m
 
 __all__ = [
     "C_REBUILDS", "C_STEPS", "C_TOO_THIN", "N_COUNTERS", "N_SERVO", "N_STATS",
-    "SERVO_AXES", "SERVO_MEAN", "SERVO_OFF", "S_GAIN", "S_INT", "S_INT_AXES", "S_ON", "S_RATE_AXES", "S_P_TARGET", "S_RATE_MAX", "S_RATE_V", "S_TI",
-    "T_CUT", "VOIGT", "T_KA", "T_NC", "T_P", "T_PMAX", "T_PMIN", "T_RATEMAX", "T_WIDTH",
+    "SERVO_AXES", "SERVO_MEAN", "SERVO_OFF", "S_GAIN", "S_INT", "S_INT_AXES", "S_ON",
+    "S_P_TARGET", "S_RATE_AXES", "S_RATE_MAX", "S_RATE_V", "S_TI", "VOIGT",
+    "T_CUT", "T_KA", "T_NC", "T_P", "T_PMAX", "T_PMIN", "T_RATEMAX", "T_WIDTH",
     "build_periodic_pairs", "cell_propagator", "cell_widths", "periodic_forces",
     "run_periodic_block", "servo_rate", "velocity_gradient",
 ]

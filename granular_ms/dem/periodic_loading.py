@@ -12,12 +12,12 @@ at random, overlap-free (nearest image), in a cubic cell of initial solid fracti
 
 **Isotropic compression** (:func:`compress_isotropically`): ``L`` symmetric, each component
 from the servo of the stress component against ``p* δ`` (mode ``SERVO_AXES`` of
-:mod:`granular_ms.dem.periodic_kernels`; the cell's shape adapts so that the stress is
-isotropic, not only its mean: every ``|σ_ab / p* − δ_ab| ≤ p_tolerance``), capped by the strain rate of inertial number
-``compaction_inertial_number``, with the particle friction lowered to
-``compaction_friction`` (0 gives a dense packing, ``μ_p`` a loose one) and Cundall damping
-``compaction_damping``, until the equilibrium criteria below hold; then friction back to
-``μ_p`` and the criteria once more.
+:mod:`granular_ms.dem.periodic_kernels`: the cell's shape adapts so that the stress is
+isotropic, not only its mean), the rates capped by the strain rate of inertial number
+``compaction_inertial_number``, with the particle friction lowered to ``compaction_friction``
+(0 gives a dense packing, ``μ_p`` a loose one) and Cundall damping ``compaction_damping``,
+until the equilibrium criteria below hold with every ``|σ_ab / p* − δ_ab| ≤ p_tolerance``;
+then friction back to ``μ_p`` and the criteria once more.
 
 **Deviatoric increment** (:func:`deviatoric_increment`): the deviatoric strain increment ``Δe``
 (3×3, symmetric, traceless) is imposed as ``dev L = Δe / (N Δt)`` over ``N`` steps, ``N`` such
@@ -168,7 +168,8 @@ def _relax(cell: PeriodicCell, p_target: float, s: CellSettings, limit: int, wha
         steps += s.block_steps
 
 
-def compress_isotropically(cell: PeriodicCell, p_target: float, settings: CellSettings = CellSettings()) -> dict:
+def compress_isotropically(cell: PeriodicCell, p_target: float,
+                           settings: CellSettings = CellSettings()) -> dict:
     """Compress ``cell`` isotropically to the mean stress ``p_target`` (Pa, < 0) in quasi-static
     equilibrium (see the module docstring); returns a record of the state reached."""
     s = settings
