@@ -77,7 +77,7 @@ def drive_of(i, k):
 def run_farm(ids_here, steps=4, comm=COMM, **cell):
     made = {}
 
-    def make(i):
+    def make(i, p):
         made[i] = AnalyticCell(i, **cell)
         return made[i]
 
@@ -105,7 +105,7 @@ def test_the_answers_do_not_depend_on_the_rank_count():
 
 def test_cells_are_placed_by_cost_whatever_the_partition():
     costs = {i: 1.0 + (i % 3) * 4.0 for i in range(12)}  # 1, 5, 9, 1, 5, 9, ...
-    farm = Farm(lambda i: AnalyticCell(i, cost=costs[i]), COMM)
+    farm = Farm(lambda i, p: AnalyticCell(i, cost=costs[i]), COMM)
     here = list(range(12)) if COMM.rank == 0 else []  # every hot element on rank 0
     farm.drive({i: drive_of(i, 0) for i in here})
     load = [sum(costs[i] for i, r in farm.owner.items() if r == rank) for rank in range(COMM.size)]
@@ -138,7 +138,7 @@ def test_the_live_provider_drives_the_cells_of_a_continuum_run():
     tagged = meshes.cylinder(COMM, 0.011, 0.022, size=0.004, cell="hexahedron")
     cells = {}
 
-    def make(i):
+    def make(i, p):
         cells[i] = AnalyticCell(i)
         return cells[i]
 

@@ -23,7 +23,7 @@ def _make(i, **kw):
 
 
 def test_the_farm_answers_what_the_cell_answers_driven_directly(tmp_path):
-    farm = Farm(lambda i: _make(i, checkpoint=tmp_path / f"cell_{i}.npz"))
+    farm = Farm(lambda i, p: _make(i, checkpoint=tmp_path / f"cell_{i}.npz"))  # p is P here
     direct = {i: _make(i) for i in (4, 9)}
     assert all(isinstance(c, GrainCell) for c in direct.values())
     assert direct[4].cost == N / 300
@@ -43,7 +43,7 @@ def test_the_farm_answers_what_the_cell_answers_driven_directly(tmp_path):
 def test_a_cell_without_equilibrium_is_reverted_to_its_accepted_state():
     # no relaxation allowed and an unbalanced-force limit no moving packing meets: no equilibrium
     settings = CellSettings(max_relax_steps=0, unbalanced_tolerance=1e-9)
-    farm = Farm(lambda i: _make(i, settings=settings), max_halvings=1)
+    farm = Farm(lambda i, p: _make(i, settings=settings), max_halvings=1)
     start = _make(1, settings=settings).cell.state_dict()
     got = farm.drive({1: (tensors.to_mandel(STEP), P)})
     assert got == {}  # no answer yet: the continuum keeps its fallback

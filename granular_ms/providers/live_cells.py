@@ -27,7 +27,8 @@ class LiveCellField:
     """μ, β from live grain cells (see the module docstring).
 
     Args:
-        make_cell: ``make_cell(element_id)`` -> :class:`~granular_ms.semiconcurrent.cell.GrainCell`.
+        make_cell: ``make_cell(element_id, mean_stress)`` -> :class:`~granular_ms.semiconcurrent.cell.GrainCell`
+            (the element's first mean stress, Pa, tension positive).
         fallback: the PIV field of the points without an answering cell.
         hot: which elements own a cell (default: all).
         max_halvings: how often a cell that does not reach equilibrium is retried in halves.
@@ -36,7 +37,7 @@ class LiveCellField:
     drive = "local"
     comm = None
 
-    def __init__(self, make_cell: Callable[[int], GrainCell], fallback: PIVField,
+    def __init__(self, make_cell: Callable[[int, float], GrainCell], fallback: PIVField,
                  hot: HotElements | None = None, max_halvings: int = 3):
         self.make_cell, self.fallback = make_cell, fallback
         self.hot = hot if hot is not None else HotElements()

@@ -30,8 +30,8 @@ MIN_INCREMENT = 1e-12
 class Farm:
     """The cells of one run; every method is collective over ``comm`` (None: one process).
 
-    ``make_cell(element_id)`` builds the cell of an element (seeded from the id) on the rank
-    that will run it.
+    ``make_cell(element_id, mean_stress)`` builds the cell of an element (seeded from the id,
+    prepared at the element's mean stress, Pa, tension positive) on the rank that runs it.
     """
 
     def __init__(self, make_cell: Callable[[int], GrainCell], comm=None, max_halvings: int = 3):
@@ -47,21 +47,22 @@ class Farm:
         self.reports: list[dict] = []  # retries and failures of this rank's cells
 
     # ------------------------------------------------------------------ placement
-    def _place(self, wanted: set[int]) -> None:
+    def _place(self, wanted: set[int]) -> list[int]:
+        """Give every id not placed yet a rank (the same on every rank); returns them."""
         ids = sorted(wanted if self.comm is None else set().union(*self.comm.allgather(wanted)))
         new = [i for i in ids if i not in self.owner]
-        if not new:
-            return
-        for i in new:  # a first guess of cost 1 each, corrected below by the cells themselves
+        for i in new:  # cost 1 each until the cells declare theirs (_made)
             r = int(np.argmin(self.load))
             self.owner[i] = r
             self.load[r] += 1.0
-        made = {}
-        for i in new:
-            if self.owner[i] == self.rank:
-                self.cells[i] = self.make_cell(i)
-                made[i] = float(getattr(self.cells[i], "cost", 1.0))
-        costs = made if self.comm is None else {k: v for d in self.comm.allgather(made) for k, v in d.items()}
+        return new
+
+    def _made(self, new: list[int], costs: dict[int, float]) -> None:
+        """Correct the loads with the costs the new cells declare (collective)."""
+        if not new:
+            return
+        if self.comm is not None:
+            costs = {k: v for d in self.comm.allgather(costs) for k, v in d.items()}
         for i in new:
             self.load[self.owner[i]] += costs[i] - 1.0
 
@@ -69,8 +70,10 @@ class Farm:
     def drive(self, requests: dict[int, tuple[np.ndarray, float]]) -> dict[int, tuple[float, float]]:
         """Drive the cells of ``requests`` (element id -> (deviatoric strain increment, Mandel
         ``(6,)``; target mean stress, Pa)) and return their (μ, β), for the ids whose cell
-        has answered at least once. Collective: every rank calls it, with its own elements."""
-        self._place(set(requests))
+        has answered at least once. A new cell is made, on the rank that runs it, from the
+        first mean stress its element asks for. Collective: every rank calls it, with its own
+        elements."""
+        new = self._place(set(requests))
         outgoing = [dict() for _ in range(self.size)]
         for i, drive in requests.items():
             outgoing[self.owner[i]][i] = drive
@@ -78,6 +81,12 @@ class Farm:
         mine = {}
         for source in incoming:
             mine.update(source)
+        costs = {}
+        for i in sorted(mine):
+            if i not in self.cells:
+                self.cells[i] = self.make_cell(i, float(mine[i][1]))
+                costs[i] = float(getattr(self.cells[i], "cost", 1.0))
+        self._made(new, costs)
         done = {}
         for i in sorted(mine):
             increment, p = mine[i]
