@@ -103,7 +103,26 @@ def _provider(table: Any, source: str) -> dict:
                                   f"same length, found {lengths}")
     if name == "dem" and "triaxial" in provider:
         check_table(provider["triaxial"], keys.DEM_TRIAXIAL, source, "provider.triaxial", ConfigError)
+    if name == "live":
+        _live_provider(provider, source)
     return dict(table)  # as written: the factories keep their own defaults
+
+
+def _live_provider(provider: dict, source: str) -> None:
+    fallback = provider["fallback"]
+    if isinstance(fallback, dict) and fallback.get("name") == "live":
+        raise ConfigError(f"{where(source, 'provider.fallback', 'name')}: the fallback cannot be live itself")
+    try:
+        _provider(fallback, source)
+    except ConfigError as exc:  # name the nested table
+        raise ConfigError(str(exc).replace("[provider]", "[provider.fallback]", 1)) from None
+    hot = provider.get("hot", "all")
+    needs = {"region": ("region_min", "region_max"), "gamma": ("threshold",)}.get(hot, ())
+    for key in needs:
+        if key not in provider:
+            raise ConfigError(f"{where(source, 'provider', key)}: missing (hot = {hot!r} needs it)")
+    if hot == "region" and any(lo > hi for lo, hi in zip(provider["region_min"], provider["region_max"])):
+        raise ConfigError(f"{where(source, 'provider', 'region_max')}: below region_min")
 
 
 def well_posed(shear: float, bulk: float, mu, beta) -> bool:

@@ -90,7 +90,9 @@ MESH = {
 }
 
 PROVIDER_NAME = Key("name", Text(what="provider name"), REQUIRED,
-                    "constant, table, dem, liggghts, dic, or a plug-in's entry-point name")
+                    "constant, table, dem, liggghts, dic, live, or a plug-in's entry-point name")
+#: Fewest spheres of a live periodic grain cell.
+MIN_CELL_PARTICLES = 20
 CELLS_SPEC = Key("cells", Text(what="cells specification"), "octants",
                  'unit cells: "octants", "grid:NX,NY,NZ" or "labels:FILE"')
 #: The options of the upscaling pipeline (:class:`granular_ms.micro.upscale.UpscaleOptions`):
@@ -152,6 +154,23 @@ PROVIDERS = {
         Key("wall_columns", Text(what="column map"), None, "keywords of compute wall/gran/local", optional=True),
         Key("wall_map", Text(what="mesh id map"), None, 'mesh id -> wall, e.g. "0=z-,1=z+"', optional=True),
     ] + REGION_KEYS,
+    "live": [
+        PROVIDER_NAME,
+        Key("fallback", Table(what="table [provider.fallback]"), REQUIRED,
+            "the provider of the points without a live cell (any provider table, e.g. constant)"),
+        Key("engine", Choice(("builtin",)), "builtin", "grain-cell engine: the built-in DEM's periodic cell"),
+        Key("hot", Choice(("all", "region", "gamma")), "all",
+            "elements with a live cell: all, those centred in the region, or those whose γ reached threshold"),
+        Key("region_min", Reals(COORDINATE, length=3), None, "hot = region: lowest corner of the box", optional=True),
+        Key("region_max", Reals(COORDINATE, length=3), None, "hot = region: highest corner of the box", optional=True),
+        Key("threshold", Real(ge=0.0, le=10.0), None, "hot = gamma: accumulated γ that makes an element hot",
+            optional=True),
+        Key("particles", Integer(ge=MIN_CELL_PARTICLES, le=1_000_000), 300, "spheres per cell"),
+        Key("d50", Real("m", gt=0.0, le=1.0), 1e-3, "median sphere diameter of the cells"),
+        Key("seed", Integer(ge=0, le=2**32 - 1), 0, "seed of the packings (each cell's is (seed, element id))"),
+        Key("max_halvings", Integer(ge=0, le=10), 3,
+            "how often a cell without equilibrium is driven again in halves before it keeps its last μ, β"),
+    ],
     "dic": [
         PROVIDER_NAME,
         Key("analysis", Text(what="directory"), REQUIRED, "the --out directory of granular-ms dic analyse"),

@@ -65,11 +65,32 @@ def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVFi
     return DicField.from_directory(analysis, frame=frame, drive=drive)
 
 
+def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=None, region_max=None,
+          threshold=None, particles: int = 300, d50: float = 1e-3, seed: int = 0,
+          max_halvings: int = 3) -> PIVField:
+    from granular_ms.providers.live_cells import LiveCellField
+    from granular_ms.semiconcurrent.hot import HotElements
+
+    if engine != "builtin":
+        raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin'")
+
+    def make_cell(element_id: int, mean_stress: float):
+        from granular_ms.semiconcurrent.dem_cell import DemGrainCell
+
+        return DemGrainCell.prepared(element_id, mean_stress, particles=int(particles), d50=float(d50),
+                                     seed=int(seed))
+
+    region = None if region_min is None else [region_min, region_max]
+    return LiveCellField(make_cell, from_config(fallback), HotElements(hot, region, threshold),
+                         max_halvings=int(max_halvings))
+
+
 register("constant", _constant)
 register("table", _table)
 register("dic", _dic)
 register("dem", _dem)
 register("liggghts", _liggghts)
+register("live", _live)
 
 
 def _load_entry_points() -> None:
