@@ -28,7 +28,13 @@ rotation that brings the box back to upper-triangular form (a QR factorisation),
 updated by it. The box goes linearly in time from one block of ``block_steps`` steps to the
 next along ``exp(t Q E Qᵀ)`` (``t`` from 0 to 1), times an isotropic stretch that a PI servo
 (:mod:`~granular_ms.semiconcurrent.servo`) sets each block from the measured mean stress, so
-the grains decide the volume change. The deviatoric rate is the one of inertial number
+the grains decide the volume change. The servo's time constant is ``servo_time`` times the
+time an elastic wave takes to cross the cell (with the affine bulk modulus of a packing of
+coordination 6 at φ = 0.62, which over-estimates a real packing's, so the servo errs on the
+slow side), its integral time ``servo_integral_factor`` times that; a faster servo shakes the
+packing (120 grains, ε_s = 1 % at I = 1e-3: μ = 0.93–1.07 for time constants of 1.3 to 2.7
+transit times, 0.71 at 0.67 and 0.57 at 0.33), a slower one lets p stray further from the
+target while the cell dilates (±1 % at 1.3, −4 % at 2.7). The deviatoric rate is the one of inertial number
 ``inertial_number``: ``ε̇_s = I sqrt(|p*| / ρ) / d50``. When the box rate changes, the change of
 the affine velocity field is added to the grains (``set … vx v_…``), as LAMMPS's streaming
 profile (that of ``compute temp/deform``) has it. Then the cell **relaxes** at zero deviatoric
@@ -121,9 +127,9 @@ class LammpsCellSettings:
     agitation_limit: float = math.inf  #: of the grains' rms velocity (rattlers keep it up)
     unbalanced_limit: float = 0.01
     stress_tolerance: float = 0.01
-    block_steps: int = 50
-    servo_time_steps: float = 400.0  #: time constant of the servo's proportional part (steps)
-    servo_integral_factor: float = 4.0  #: integral time / time constant
+    block_steps: int = 25
+    servo_time: float = 2.0  #: time constant of the servo's proportional part, in transit times
+    servo_integral_factor: float = 3.0  #: integral time / time constant
     servo_rate_factor: float = 10.0  #: servo rate limit / the drive's deviatoric rate
     max_relax_steps: int = 20000
     max_generation_steps: int = 200000
@@ -136,7 +142,7 @@ class LammpsCellSettings:
         if not (math.isfinite(self.mean_stress) and self.mean_stress < 0):
             raise ValueError(f"LammpsCellSettings.mean_stress must be < 0 (compression, Pa), found {self.mean_stress!r}")
         positive = ("d50", "density", "kappa", "dt_factor", "generation_inertial_number", "inertial_number",
-                    "inertial_limit", "unbalanced_limit", "stress_tolerance", "servo_time_steps",
+                    "inertial_limit", "unbalanced_limit", "stress_tolerance", "servo_time",
                     "servo_integral_factor", "servo_rate_factor", "skin", "generation_unbalanced_limit")
         for name in positive:
             v = getattr(self, name)
@@ -270,6 +276,12 @@ class LammpsCell:
         self.gamma_n = 2 * self.contact.zeta_n * math.sqrt(self.contact.kn / m_ref)
         self.gamma_t = 2 * self.contact.zeta_t * math.sqrt(self.contact.kt / m_ref)
         self.grain_volume = float(np.sum(np.pi / 6 * self.diameters**3))
+        # servo scales: the affine bulk modulus of a packing of coordination 6 at φ = 0.62
+        # (p = z φ f / (π d²) with f = k_n δ, δ = −ε_v d / 3), and the time an elastic wave
+        # of that modulus takes to cross the cell
+        self.bulk_modulus = 6 * 0.62 * self.contact.kn / (3 * np.pi * s.d50)
+        side = (self.grain_volume / 0.62) ** (1.0 / 3.0)
+        self.transit_time = side / math.sqrt(self.bulk_modulus / (0.62 * s.density))
         self.center = np.asarray(h, dtype=float) @ np.full(3, 0.5)
         self._write_data(np.asarray(positions, dtype=float), np.asarray(h, dtype=float))
         self.lmp.commands_list(["units si", "atom_style sphere", "boundary p p p", "atom_modify map array",
@@ -322,11 +334,10 @@ class LammpsCell:
 
     def _make_servo(self, target: float, drive: bool) -> PIServo:
         s = self.settings
-        k_est = 6 * 0.62 * self.contact.kn / (3 * np.pi * s.d50)  # affine bulk modulus, z = 6, φ = 0.62
-        tau = s.servo_time_steps * self.dt
+        tau = s.servo_time * self.transit_time
         i_rate = s.inertial_number * s.servo_rate_factor if drive else s.generation_inertial_number
         limit = i_rate * math.sqrt(abs(target) / s.density) / s.d50
-        return PIServo(gain_for(tau, k_est, abs(target)), scale=abs(target),
+        return PIServo(gain_for(tau, self.bulk_modulus, abs(target)), scale=abs(target),
                        integral_time=s.servo_integral_factor * tau, limit=limit)
 
     def _define(self, friction: float, drag: float = 0.0) -> None:
@@ -637,6 +648,7 @@ class LammpsCell:
             spin, shape = _qr_positive(_expm_sym(k / n_blocks * e_lmp) @ h0)
             volumetric = self._servo_block(target, s.block_steps, shape=shape, volumetric=volumetric)
         drive_steps = self.total_steps - start
+        self.servo.reset()  # its integral held the dilatancy rate of the shear, which has stopped
         ok, rep, relax_steps = self._relax(target, s.max_relax_steps, s.unbalanced_limit)
         self.rotation = spin.T @ self.rotation
         strain = log_strain(h0, self.box())
