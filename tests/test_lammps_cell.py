@@ -217,3 +217,25 @@ def test_bad_drives_are_refused_before_lammps_sees_them(cell):
         cell.advance(drive(1e-3), 5e3)
     with pytest.raises(ValueError, match="Mandel"):
         cell.advance(np.zeros(4), P_TARGET)
+
+
+@needs_lammps
+def test_the_restart_keeps_every_tangential_spring(cell):
+    """Forces recomputed from the state before the restart file is written and after it is
+    read back agree to round-off (each setup wraps the positions through the box's fractional
+    coordinates, which moves them by ~1e-18 m), tangential ones included: without the contact
+    history they would vanish, and the grains' resultant forces would jump to a sizeable
+    fraction of a contact force."""
+    from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
+
+    cell.advance(drive(1e-3), P_TARGET)
+    cell.lmp.command("run 0 post no")
+    before = cell.lmp.numpy.extract_atom("f")[: len(cell.diameters)].copy()
+    tangential = cell.lmp.numpy.extract_compute("pairs", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)[:, 1].copy()
+    sig = cell.stress_lammps()
+    cell.accept()
+    after = cell.lmp.numpy.extract_atom("f")[: len(cell.diameters)]
+    contact = np.abs(tangential).max()
+    assert contact > 0.01 * abs(P_TARGET) * cell.settings.d50**2  # springs are loaded
+    assert np.abs(after - before).max() < 1e-9 * contact
+    assert np.allclose(cell.stress_lammps(), sig, rtol=0, atol=1e-9 * abs(P_TARGET))

@@ -61,10 +61,13 @@ imposed one exactly (the servo only scales the box), so ``eps_s`` = ``ε_s(E)``;
 step's small increments it equals the small-strain value to second order.
 
 **Accept / revert.** :meth:`~LammpsCell.accept` writes a LAMMPS restart file (positions,
-velocities, angular velocities, box, and the tangential springs of every contact, which
-``fix neigh/history`` stores per atom, all in binary) to the cell's temporary directory and
+velocities, angular velocities, box, and the tangential springs of every contact, which the
+pair style's history fix stores per atom, all in binary) to the cell's temporary directory and
 reads it back, with the cell's own state (``Q``, the servo's integral, the box rates);
-:meth:`~LammpsCell.revert` reads it again. Both then start from the same bits, so an advance
+:meth:`~LammpsCell.revert` reads it again. LAMMPS files the history under a fix ID with a
+per-process counter that ``clear`` does not reset, so a plain ``clear`` + ``read_restart``
+would lose every tangential spring; the cell renames the ID in the file to the one the
+reading pair style gets (see :meth:`LammpsCell._restore`), and checks that it was matched. Both then start from the same bits, so an advance
 after a revert repeats the advance before it bit for bit. Tilts beyond half a box length are
 folded back (an equivalent lattice basis, ``change_box``) before a restart is written and before
 an increment: LAMMPS refuses to read a box more skewed than that.
@@ -79,8 +82,9 @@ contact law's friction (``remap v``, no drag) until every component is within
 volumetric servo until equilibrium as above.
 :attr:`LammpsCell.packing` reports the solid fraction and the coordination number.
 
-Debian's LAMMPS is built without C++ exceptions: an error in a LAMMPS command ends the
-process. The cell checks its input before LAMMPS sees it; LAMMPS's log (with the error, if one
+Debian 12's LAMMPS is built without C++ exceptions: an error in a LAMMPS command ends the
+process (Debian 13's raises it as a Python exception). The cell checks its input before LAMMPS
+sees it; LAMMPS's log (with the error, if one
 happens) is ``log.lammps`` in the cell's temporary directory, truncated at each accept.
 Seen working with LAMMPS 29 Sep 2021 (Debian 12); written with the commands of 4 Feb 2025 too.
 """
@@ -90,7 +94,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import shutil
+import struct
 import tempfile
 import weakref
 from dataclasses import dataclass
@@ -179,6 +185,29 @@ def lammps_available() -> tuple[bool, str]:
         return False, f"the lammps Python module cannot be imported ({exc}); scripts/setup installs " \
                       "python3-lammps and liblammps-dev"
     return True, ""
+
+
+_HISTORY_ID = re.compile(r"^NEIGH_HISTORY_HH(_DUMMY)?(\d+)$")
+
+
+def _rename_history(path: str, old: int, new: int) -> None:
+    """Give the contact-history fix of a LAMMPS restart file the instance number ``new``: its
+    ID is stored as a length-prefixed string (int32 length with the NUL, then the bytes)."""
+    def packed(n: int) -> bytes:
+        name = f"NEIGH_HISTORY_HH{n}".encode() + b"\0"
+        return struct.pack("i", len(name)) + name
+
+    with open(path, "rb") as fh:
+        data = fh.read()
+    if packed(old) not in data:
+        raise RuntimeError(f"LAMMPS cell: {path} holds no contact history NEIGH_HISTORY_HH{old}")
+    with open(path, "wb") as fh:
+        fh.write(data.replace(packed(old), packed(new)))
+
+
+def _f(x: float) -> str:
+    """A float as LAMMPS reads it back bit for bit (numpy's own repr is not a number)."""
+    return repr(float(x))
 
 
 def _num(x: float) -> str:
@@ -324,10 +353,10 @@ class LammpsCell:
         self._data = os.path.join(self.workdir, "grains.data")
         if self.comm.rank == 0:
             lines = ["granular-ms LAMMPS cell", "", f"{len(positions)} atoms", "1 atom types", "",
-                     f"0 {h[0, 0]!r} xlo xhi", f"0 {h[1, 1]!r} ylo yhi", f"0 {h[2, 2]!r} zlo zhi",
-                     f"{h[0, 1]!r} {h[0, 2]!r} {h[1, 2]!r} xy xz yz", "", "Atoms # sphere", ""]
+                     f"0 {_f(h[0, 0])} xlo xhi", f"0 {_f(h[1, 1])} ylo yhi", f"0 {_f(h[2, 2])} zlo zhi",
+                     f"{_f(h[0, 1])} {_f(h[0, 2])} {_f(h[1, 2])} xy xz yz", "", "Atoms # sphere", ""]
             for i, (x, d) in enumerate(zip(positions, self.diameters)):
-                lines.append(f"{i + 1} 1 {d!r} {self.settings.density!r} {x[0]!r} {x[1]!r} {x[2]!r}")
+                lines.append(f"{i + 1} 1 {_f(d)} {_f(self.settings.density)} {_f(x[0])} {_f(x[1])} {_f(x[2])}")
             with open(self._data, "w") as fh:
                 fh.write("\n".join(lines) + "\n")
         self.comm.Barrier()
@@ -345,11 +374,11 @@ class LammpsCell:
         c, s = self.contact, self.settings
         cmds = [
             "comm_modify vel yes",
-            f"neighbor {s.skin * s.d50!r} bin",
+            f"neighbor {_f(s.skin * s.d50)} bin",
             "neigh_modify delay 0 every 1 check yes",
-            f"pair_style gran/hooke/history {c.kn!r} {c.kt!r} {self.gamma_n!r} {self.gamma_t!r} {friction!r} 1",
+            f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} {_f(friction)} 1",
             "pair_coeff * *",
-            f"timestep {self.dt!r}",
+            f"timestep {_f(self.dt)}",
             "fix integrate all nve/sphere",
             "compute stress all pressure NULL virial",
             "compute agitation all temp/deform",
@@ -360,7 +389,7 @@ class LammpsCell:
             "thermo 0",
         ]
         if drag > 0:
-            cmds.append(f"fix drag all viscous {drag!r}")
+            cmds.append(f"fix drag all viscous {_f(drag)}")
         self.lmp.commands_list(cmds)
 
     @staticmethod
@@ -504,17 +533,15 @@ class LammpsCell:
         else:
             self._rate, self._lo_rate = np.zeros((3, 3)), np.zeros(3)
         hi = new_lo + np.diag(target)
+        # the fix lives for one run only: a later run (even of 0 steps) must not see its targets
         self.lmp.commands_list([
-            "unfix deform" if self._has_deform else "",
-            f"fix deform all deform 1 x final {new_lo[0]!r} {hi[0]!r} y final {new_lo[1]!r} {hi[1]!r} "
-            f"z final {new_lo[2]!r} {hi[2]!r} xy final {target[0, 1]!r} xz final {target[0, 2]!r} "
-            f"yz final {target[1, 2]!r} remap {remap} flip no units box",
+            f"fix deform all deform 1 x final {_f(new_lo[0])} {_f(hi[0])} y final {_f(new_lo[1])} {_f(hi[1])} "
+            f"z final {_f(new_lo[2])} {_f(hi[2])} xy final {_f(target[0, 1])} xz final {_f(target[0, 2])} "
+            f"yz final {_f(target[1, 2])} remap {remap} flip no units box",
             f"run {int(steps)} post no",
+            "unfix deform",
         ])
-        self._has_deform = True
         self.total_steps += int(steps)
-
-    _has_deform = False
 
     def _servo_block(self, target: float, steps: int, shape: np.ndarray | None = None,
                      volumetric: float = 0.0, remap: str = "v") -> float:
@@ -557,17 +584,17 @@ class LammpsCell:
         target = s.mean_stress
         m50 = s.density * np.pi / 6 * s.d50**3
         drag = s.generation_drag * 2 * math.sqrt(self.contact.kn * m50)
-        self.lmp.command(f"pair_style gran/hooke/history {self.contact.kn!r} {self.contact.kt!r} "
-                         f"{self.gamma_n!r} {self.gamma_t!r} {s.generation_friction!r} 1")
+        self.lmp.command(f"pair_style gran/hooke/history {_f(self.contact.kn)} {_f(self.contact.kt)} "
+                         f"{_f(self.gamma_n)} {_f(self.gamma_t)} {_f(s.generation_friction)} 1")
         if drag > 0:
-            self.lmp.command(f"fix drag all viscous {drag!r}")
+            self.lmp.command(f"fix drag all viscous {_f(drag)}")
         servos = [self._make_servo(target, drive=False) for _ in range(6)]
         compaction = self._stress_hold(servos, target, s.generation_unbalanced_limit, remap="x",
                                        what="reach the target stress")
         if drag > 0:
             self.lmp.command("unfix drag")
-        self.lmp.command(f"pair_style gran/hooke/history {self.contact.kn!r} {self.contact.kt!r} "
-                         f"{self.gamma_n!r} {self.gamma_t!r} {self.contact.mu!r} 1")
+        self.lmp.command(f"pair_style gran/hooke/history {_f(self.contact.kn)} {_f(self.contact.kt)} "
+                         f"{_f(self.gamma_n)} {_f(self.gamma_t)} {_f(self.contact.mu)} 1")
         servos = [self._make_servo(target, drive=True) for _ in range(6)]
         held = self._stress_hold(servos, target, s.unbalanced_limit, remap="v", what="settle")
         self._rate_settle(target)
@@ -612,9 +639,7 @@ class LammpsCell:
         yz, xz = yz - k * ly, xz - k * xy
         xy -= round(xy / lx) * lx
         xz -= round(xz / lx) * lx
-        self.lmp.commands_list(["unfix deform" if self._has_deform else "",
-                                f"change_box all xy final {xy!r} xz final {xz!r} yz final {yz!r} units box"])
-        self._has_deform = False
+        self.lmp.command(f"change_box all xy final {_f(xy)} xz final {_f(xz)} yz final {_f(yz)} units box")
         self._measure()
 
     def advance(self, deviatoric_increment, mean_stress: float) -> CellAnswer:
@@ -662,9 +687,30 @@ class LammpsCell:
         return {"rotation": self.rotation.copy(), "rate": self._rate.copy(), "lo_rate": self._lo_rate.copy(),
                 "servo": self.servo.state(), "servo_limit": self.servo.limit, "total_steps": self.total_steps}
 
+    def _history_instance(self) -> int:
+        """The number in the ID of the pair style's contact-history fix (``NEIGH_HISTORY_HH<n>``,
+        ``NEIGH_HISTORY_HH_DUMMY<n>`` before the first run)."""
+        found = [m for i in self.lmp.available_ids("fix") if (m := _HISTORY_ID.match(i))]
+        if len(found) != 1:
+            raise RuntimeError(f"LAMMPS cell: expected one contact-history fix, found {[m.group(0) for m in found]}")
+        return int(found[0].group(2))
+
     def _restore(self) -> None:
+        """Read the accepted restart file back. LAMMPS files the contact history under the ID of
+        the pair style's history fix, which embeds a per-process instance counter that ``clear``
+        does not reset: read as it is, a new pair style would not recognise its history and
+        every tangential spring would start from zero. So the file is read once to learn the
+        number its pair style gets, the ID in the file is changed to the number the next one
+        will get, and the file is read again."""
         self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
-        self._has_deform = False
+        upcoming = self._history_instance() + 1
+        if self.comm.rank == 0:
+            _rename_history(self._restart, self._accepted["history"], upcoming)
+        self.comm.Barrier()
+        self._accepted["history"] = upcoming
+        self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
+        if self._history_instance() != upcoming:
+            raise RuntimeError("LAMMPS cell: the contact history of the restart file was not matched")
         self._define(friction=self.contact.mu)
         st = self._accepted
         self.rotation, self._rate, self._lo_rate = st["rotation"].copy(), st["rate"].copy(), st["lo_rate"].copy()
@@ -676,7 +722,7 @@ class LammpsCell:
     def accept(self) -> None:
         self._fold_box()
         self.lmp.commands_list([f"log {self._log}", f"write_restart {self._restart}"])
-        self._accepted = self._own_state()
+        self._accepted = {**self._own_state(), "history": self._history_instance()}
         self._restore()
 
     def revert(self) -> None:
