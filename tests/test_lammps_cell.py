@@ -136,6 +136,13 @@ def test_simple_cubic_lattice_stress_matches_the_contact_forces():
         assert c.unbalanced_force_ratio() < 1e-9
 
 
+def by_tag(cell, name):
+    """A per-atom array in the order of the atom IDs (LAMMPS may hold atoms in any order)."""
+    n = len(cell.diameters)
+    order = np.argsort(cell.lmp.numpy.extract_atom("id")[:n])
+    return cell.lmp.numpy.extract_atom(name)[:n][order].copy()
+
+
 @needs_lammps
 def test_a_contact_through_the_periodic_boundary_is_the_same_contact():
     """The same pair, inside the box and across its tilted y boundary, with a sliding velocity:
@@ -153,10 +160,10 @@ def test_a_contact_through_the_periodic_boundary_is_the_same_contact():
         if second[0, 1] > h[1, 1]:
             second -= h[:, 1]  # the image through the tilted y face
         with LammpsCell.from_arrays(np.vstack([first, second]), np.full(2, d), h) as c:
-            f0 = c.lmp.numpy.extract_atom("f")[:2].copy()
+            f0 = by_tag(c, "f")
             c.lmp.commands_list(["velocity all set 0 0 0 units box", "set atom 2 vx 0.1",
                                  "set atom 2 vz -0.05", "run 5 post no"])
-            forces.append((f0, c.lmp.numpy.extract_atom("f")[:2].copy()))
+            forces.append((f0, by_tag(c, "f")))
     overlap = d - np.linalg.norm(branch)
     normal = branch / np.linalg.norm(branch)
     kn = c.contact.kn
@@ -230,11 +237,11 @@ def test_the_restart_keeps_every_tangential_spring(cell):
 
     cell.advance(drive(1e-3), P_TARGET)
     cell.lmp.command("run 0 post no")
-    before = cell.lmp.numpy.extract_atom("f")[: len(cell.diameters)].copy()
+    before = by_tag(cell, "f")
     tangential = cell.lmp.numpy.extract_compute("pairs", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)[:, 1].copy()
     sig = cell.stress_lammps()
     cell.accept()
-    after = cell.lmp.numpy.extract_atom("f")[: len(cell.diameters)]
+    after = by_tag(cell, "f")
     contact = np.abs(tangential).max()
     assert contact > 0.01 * abs(P_TARGET) * cell.settings.d50**2  # springs are loaded
     assert np.abs(after - before).max() < 1e-9 * contact

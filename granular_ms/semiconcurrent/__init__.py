@@ -10,7 +10,10 @@ in the PIVs, as in the hierarchical scheme). The pieces, one job each:
 - :mod:`.hot` — which elements are hot (all, a region, or γ above a threshold, latched);
 - :mod:`.cell` — what a grain cell provides (:class:`~.cell.GrainCell`) and answers;
 - :mod:`.farm` — the cells spread over the ranks by cost, independently of the partition,
-  driven and retried at smaller increments when they do not reach equilibrium.
+  driven and retried at smaller increments when they do not reach equilibrium;
+- :mod:`.servo` — a proportional–integral law (pure Python) for holding a cell's mean stress;
+- :mod:`.lammps_cell` — a periodic grain cell run by LAMMPS in-process
+  (:class:`~.lammps_cell.LammpsCell`).
 
 The provider that ties them to the continuum is :class:`granular_ms.providers.live_cells.LiveCellField`.
 """
