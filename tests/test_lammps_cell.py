@@ -246,3 +246,29 @@ def test_the_restart_keeps_every_tangential_spring(cell):
     assert contact > 0.01 * abs(P_TARGET) * cell.settings.d50**2  # springs are loaded
     assert np.abs(after - before).max() < 1e-9 * contact
     assert np.allclose(cell.stress_lammps(), sig, rtol=0, atol=1e-9 * abs(P_TARGET))
+
+
+@needs_lammps
+@pytest.mark.mpi
+def test_a_farm_of_lammps_cells_answers_as_the_cells_alone_on_any_rank_count():
+    """Two LAMMPS cells in the farm, one per rank on 2 ranks: every rank gets the (μ, β) the
+    same cells give when built and driven alone on this rank, bit for bit."""
+    from mpi4py import MPI
+
+    from granular_ms.semiconcurrent.farm import Farm
+    from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
+
+    settings = LammpsCellSettings(n_particles=60, mean_stress=P_TARGET)
+    comm = MPI.COMM_WORLD
+    farm = Farm(lambda i: LammpsCell(settings, seed=10 + i), comm)
+    ids = [0, 1]
+    increment = drive(1e-3)
+    got = farm.drive({i: (increment, P_TARGET) for i in ids[comm.rank::comm.size]})
+    got = {k: v for d in comm.allgather(got) for k, v in d.items()}
+    for i in ids:
+        with LammpsCell(settings, seed=10 + i) as alone:
+            a = alone.advance(increment, P_TARGET)
+        assert a.converged
+        assert got[i] == (a.mu, a.eps_v / a.eps_s)
+    for cell in farm.cells.values():
+        cell.close()
