@@ -178,11 +178,13 @@ class LammpsCellSettings:
 
 
 def lammps_available() -> tuple[bool, str]:
-    """Whether the ``lammps`` module imports (and why not)."""
+    """Whether the ``lammps`` module imports and opens an instance (and why not)."""
     try:
-        import lammps  # noqa: F401
+        import lammps
+
+        lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"]).close()
     except Exception as exc:  # ImportError, or OSError when liblammps.so is missing
-        return False, f"the lammps Python module cannot be imported ({exc}); scripts/setup installs " \
+        return False, f"the lammps Python module cannot be used ({exc}); scripts/setup installs " \
                       "python3-lammps and liblammps-dev"
     return True, ""
 
@@ -640,6 +642,8 @@ class LammpsCell:
         xy -= round(xy / lx) * lx
         xz -= round(xz / lx) * lx
         self.lmp.command(f"change_box all xy final {_f(xy)} xz final {_f(xz)} yz final {_f(yz)} units box")
+        # the box's corner stays; its centre, which the blocks hold, moves with the new basis
+        self.center = self._box_lo() + self.box() @ np.full(3, 0.5)
         self._measure()
 
     def advance(self, deviatoric_increment, mean_stress: float) -> CellAnswer:
@@ -685,6 +689,7 @@ class LammpsCell:
     # ------------------------------------------------------------------ accepted state
     def _own_state(self) -> dict:
         return {"rotation": self.rotation.copy(), "rate": self._rate.copy(), "lo_rate": self._lo_rate.copy(),
+                "center": self.center.copy(),
                 "servo": self.servo.state(), "servo_limit": self.servo.limit, "total_steps": self.total_steps}
 
     def _history_instance(self) -> int:
@@ -714,6 +719,7 @@ class LammpsCell:
         self._define(friction=self.contact.mu)
         st = self._accepted
         self.rotation, self._rate, self._lo_rate = st["rotation"].copy(), st["rate"].copy(), st["lo_rate"].copy()
+        self.center = st["center"].copy()
         self.servo.restore(st["servo"])
         self.servo.limit = st["servo_limit"]
         self.total_steps = st["total_steps"]
