@@ -272,3 +272,27 @@ def test_a_farm_of_lammps_cells_answers_as_the_cells_alone_on_any_rank_count():
         assert got[i] == (a.mu, a.eps_v / a.eps_s)
     for cell in farm.cells.values():
         cell.close()
+
+
+@needs_lammps
+def test_a_tilt_beyond_half_the_box_is_folded_into_the_same_lattice():
+    """Simple shear pushes xy past lx/2; accept folds it back (LAMMPS would not read the
+    restart otherwise) into a basis of the same lattice, the grains where they were."""
+    from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
+
+    h = np.array([[4e-3, 1.8e-3, 0.0], [0.0, 4e-3, 0.0], [0.0, 0.0, 4e-3]])
+    pos = np.array([[1e-3, 1e-3, 1e-3], [2.5e-3, 3e-3, 2e-3], [3.2e-3, 1.5e-3, 3e-3]])
+    settings = LammpsCellSettings(max_relax_steps=25)
+    with LammpsCell.from_arrays(pos, np.full(3, 1e-3), h, settings) as c:
+        shear = to_mandel(np.array([[0, 0.05, 0], [0.05, 0, 0], [0, 0, 0]]))
+        ans = c.advance(shear, P_TARGET)  # three grains in a gas: no equilibrium, and none asked
+        assert not ans.converged and ans.eps_s == pytest.approx(float(deviatoric_strain(from_mandel(shear))), rel=1e-10)
+        before_box, before = c.box(), by_tag(c, "x")
+        assert before_box[0, 1] > 0.5 * before_box[0, 0]
+        c.accept()
+        after_box, after = c.box(), by_tag(c, "x")
+        assert abs(after_box[0, 1]) <= 0.5 * after_box[0, 0]
+        m = np.linalg.solve(before_box, after_box)  # the new basis in the old one: integers, det 1
+        assert np.allclose(m, np.round(m), atol=1e-9) and round(np.linalg.det(m)) == 1
+        frac = np.linalg.solve(before_box, (after - before).T)  # each grain moved by a lattice vector
+        assert np.allclose(frac, np.round(frac), atol=1e-9)

@@ -345,6 +345,8 @@ class LammpsCell:
                              f"{positions.shape} and {diameters.shape}")
         if box.shape != (3, 3) or np.any(np.tril(box, -1) != 0) or np.any(np.diag(box) <= 0):
             raise ValueError("from_arrays: box must be 3×3 upper triangular with a positive diagonal")
+        if abs(box[0, 1]) > 0.5 * box[0, 0] or abs(box[0, 2]) > 0.5 * box[0, 0] or abs(box[1, 2]) > 0.5 * box[1, 1]:
+            raise ValueError("from_arrays: tilts must be within half a box length (|xy|, |xz| <= lx/2, |yz| <= ly/2)")
         if not (np.all(np.isfinite(positions)) and np.all(diameters > 0)):
             raise ValueError("from_arrays: positions must be finite and diameters > 0")
         s = settings if settings is not None else LammpsCellSettings()
