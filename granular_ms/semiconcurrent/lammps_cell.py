@@ -67,8 +67,9 @@ reads it back, with the cell's own state (``Q``, the servo's integral, the box r
 :meth:`~LammpsCell.revert` reads it again. LAMMPS files the history under a fix ID with a
 per-process counter that ``clear`` does not reset, so a plain ``clear`` + ``read_restart``
 would lose every tangential spring; the cell renames the ID in the file to the one the
-reading pair style gets (see :meth:`LammpsCell._restore`), and checks that it was matched. Both then start from the same bits, so an advance
-after a revert repeats the advance before it bit for bit. Tilts beyond half a box length are
+reading pair style gets (see :meth:`LammpsCell._restore`), and checks that it was matched.
+Accept and revert both end on the file's bits, so an advance after a revert repeats the
+advance before it bit for bit. Tilts beyond half a box length are
 folded back (an equivalent lattice basis, ``change_box``) before a restart is written and before
 an increment: LAMMPS refuses to read a box more skewed than that.
 
@@ -86,7 +87,7 @@ Debian 12's LAMMPS is built without C++ exceptions: an error in a LAMMPS command
 process (Debian 13's raises it as a Python exception). The cell checks its input before LAMMPS
 sees it; LAMMPS's log (with the error, if one
 happens) is ``log.lammps`` in the cell's temporary directory, truncated at each accept.
-Seen working with LAMMPS 29 Sep 2021 (Debian 12); written with the commands of 4 Feb 2025 too.
+Tested with LAMMPS 29 Sep 2021 (Debian 12) and 4 Feb 2025 (Debian 13).
 """
 
 from __future__ import annotations
@@ -160,7 +161,8 @@ class LammpsCellSettings:
         if not self.dt_factor <= 0.3:
             raise ValueError(f"LammpsCellSettings.dt_factor must be <= 0.3, found {self.dt_factor!r}")
         if not self.agitation_limit > 0:
-            raise ValueError(f"LammpsCellSettings.agitation_limit must be > 0 (inf: not checked), found {self.agitation_limit!r}")
+            raise ValueError("LammpsCellSettings.agitation_limit must be > 0 (inf: not checked), "
+                             f"found {self.agitation_limit!r}")
         if not self.generation_friction >= 0 or not self.generation_drag >= 0:
             raise ValueError("LammpsCellSettings.generation_friction and generation_drag must be >= 0")
         for name in ("block_steps", "max_relax_steps", "max_generation_steps"):
@@ -380,7 +382,8 @@ class LammpsCell:
             "comm_modify vel yes",
             f"neighbor {_f(s.skin * s.d50)} bin",
             "neigh_modify delay 0 every 1 check yes",
-            f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} {_f(friction)} 1",
+            f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} "
+            f"{_f(friction)} 1",
             "pair_coeff * *",
             f"timestep {_f(self.dt)}",
             "fix integrate all nve/sphere",
@@ -570,7 +573,8 @@ class LammpsCell:
               and rep["inertial_agitation"] <= s.agitation_limit)
         return ok, rep
 
-    def _relax(self, target: float, max_steps: int, unbalanced_limit: float, remap: str = "v") -> tuple[bool, dict, int]:
+    def _relax(self, target: float, max_steps: int, unbalanced_limit: float,
+               remap: str = "v") -> tuple[bool, dict, int]:
         steps = 0
         while True:
             ok, rep = self._equilibrium(target, unbalanced_limit)
@@ -655,7 +659,8 @@ class LammpsCell:
         elif e.shape == (6,):
             e = from_mandel(e)
         else:
-            raise ValueError(f"LammpsCell.advance: the increment must be a Mandel 6-vector or 3×3, found shape {e.shape}")
+            raise ValueError("LammpsCell.advance: the increment must be a Mandel 6-vector or 3×3, "
+                             f"found shape {e.shape}")
         if not np.all(np.isfinite(e)):
             raise ValueError("LammpsCell.advance: the increment must be finite")
         if abs(float(trace(e))) > 1e-9 * max(float(np.abs(e).max()), 1e-300):
