@@ -296,3 +296,28 @@ def test_a_tilt_beyond_half_the_box_is_folded_into_the_same_lattice():
         assert np.allclose(m, np.round(m), atol=1e-9) and round(np.linalg.det(m)) == 1
         frac = np.linalg.solve(before_box, (after - before).T)  # each grain moved by a lattice vector
         assert np.allclose(frac, np.round(frac), atol=1e-9)
+
+
+@pytest.mark.parametrize("d1, d2", [(1e-3, 1e-3), (0.7e-3, 1.2e-3)])
+@needs_lammps
+def test_head_on_impact_restitution_follows_the_damping_mapping(d1, d2):
+    """Two spheres meet head-on: a linear spring and dashpot give the restitution
+    e = exp(−π ζ / sqrt(1 − ζ²)). The damping fraction is the contact law's ζ_n for two
+    spheres of d50 and ζ_n sqrt(m* / m*_ref) for other masses (γ_n per unit effective mass)."""
+    from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
+
+    settings = LammpsCellSettings(dt_factor=0.01)
+    h = np.diag([6e-3] * 3)
+    pos = np.array([[2e-3, 3e-3, 3e-3], [2e-3 + 0.5 * (d1 + d2), 3e-3, 3e-3]])
+    with LammpsCell.from_arrays(pos, np.array([d1, d2]), h, settings) as c:
+        m = c.settings.density * np.pi / 6 * np.array([d1, d2]) ** 3
+        m_eff, m_ref = m[0] * m[1] / m.sum(), 0.5 * c.settings.density * np.pi / 6 * c.settings.d50**3
+        zeta = c.contact.zeta_n * math.sqrt(m_eff / m_ref)
+        duration = math.pi / math.sqrt(c.contact.kn / m_eff * (1 - zeta**2))
+        c.lmp.commands_list(["set atom 1 vx 0.01", "set atom 2 vx -0.01",
+                             f"run {math.ceil(1.5 * duration / c.dt)} post no"])
+        v = by_tag(c, "v")[:, 0]
+        e = (v[1] - v[0]) / 0.02
+    assert e == pytest.approx(math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)), rel=2e-3)
+    if d1 == d2 == settings.d50:
+        assert zeta == settings.contact_law().zeta_n
