@@ -41,7 +41,8 @@ def main(argv=None) -> dict:
     pk = cell.packing
     print(f"LAMMPS {lammps.lammps(cmdargs=['-screen', 'none', '-log', 'none']).version()}; "
           f"{args.n} grains, dt = {cell.dt:.3g} s, transit time {cell.transit_time / cell.dt:.0f} steps")
-    print(f"packing: {t_pack:.1f} s, {pk['compaction_steps']} + {pk['hold_steps']} steps, φ = {pk['solid_fraction']:.4f}, "
+    print(f"packing: {t_pack:.1f} s, {pk['compaction_steps']} + {pk['hold_steps']} steps, "
+          f"φ = {pk['solid_fraction']:.4f}, "
           f"z = {pk['coordination']:.2f}, p = {pk['mean_stress']:.0f} Pa, μ = {pk['mu']:.4f}, "
           f"unbalanced {pk['unbalanced']:.2e}")
     inc = to_mandel(np.diag([0.5, 0.5, -1.0]) * args.es)

@@ -260,7 +260,7 @@ def test_a_farm_of_lammps_cells_answers_as_the_cells_alone_on_any_rank_count():
 
     settings = LammpsCellSettings(n_particles=60, mean_stress=P_TARGET)
     comm = MPI.COMM_WORLD
-    farm = Farm(lambda i: LammpsCell(settings, seed=10 + i), comm)
+    farm = Farm(lambda i, p: LammpsCell(settings, seed=10 + i), comm)
     ids = [0, 1]
     increment = drive(1e-3)
     got = farm.drive({i: (increment, P_TARGET) for i in ids[comm.rank::comm.size]})

@@ -48,8 +48,9 @@ def _curves(path):
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
-def test_the_triaxial_command_runs_live_cells_alike_on_one_and_two_ranks(tmp_path):
-    (tmp_path / "live.toml").write_text(CONFIG)
+@pytest.mark.parametrize("engine", ["builtin", "lammps"])
+def test_the_triaxial_command_runs_live_cells_alike_on_one_and_two_ranks(tmp_path, engine):
+    (tmp_path / "live.toml").write_text(CONFIG.replace('name = "live"', f'name = "live"\nengine = "{engine}"'))
     for ranks in (1, 2):
         assert_success(run_cli(["triaxial", "live.toml", "--out", f"run{ranks}"], cwd=tmp_path, ranks=ranks))
     one, two = _curves(tmp_path / "run1" / "curves.csv"), _curves(tmp_path / "run2" / "curves.csv")

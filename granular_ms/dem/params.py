@@ -86,6 +86,11 @@ class ContactParameters:
         return cls(**d)
 
 
+def critical_time_step(kn: float, kt: float, m_min: float) -> float:
+    """``sqrt(m_min / max(k_n, k_t))`` (s), the time unit the step is a fraction of."""
+    return math.sqrt(m_min / max(kn, kt))
+
+
 def andrade2011(sigma_c: float, d50: float, kappa: float = DEFAULT_KAPPA,
                 local_damping: float = 0.0) -> ContactParameters:
     """Table 1 of Andrade et al. (2011) with ``k = k̂ κ σ_c d50`` (see the module docstring).
@@ -124,5 +129,6 @@ __all__ = [
     "TABLE1",
     "ContactParameters",
     "andrade2011",
+    "critical_time_step",
     "parameter_set",
 ]

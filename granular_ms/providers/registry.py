@@ -71,10 +71,19 @@ def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=
     from granular_ms.providers.live_cells import LiveCellField
     from granular_ms.semiconcurrent.hot import HotElements
 
-    if engine != "builtin":
-        raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin'")
+    if engine not in ("builtin", "lammps"):
+        raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin' or 'lammps'")
 
     def make_cell(element_id: int, mean_stress: float):
+        if engine == "lammps":
+            import numpy as np
+
+            from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
+
+            settings = LammpsCellSettings(n_particles=int(particles), mean_stress=mean_stress, d50=float(d50))
+            # one seed per (seed, element): the same cell on any rank count
+            cell_seed = int(np.random.SeedSequence([int(seed), element_id]).generate_state(1)[0])
+            return LammpsCell(settings, seed=cell_seed)
         from granular_ms.semiconcurrent.dem_cell import DemGrainCell
 
         return DemGrainCell.prepared(element_id, mean_stress, particles=int(particles), d50=float(d50),

@@ -147,7 +147,8 @@ class LammpsCellSettings:
         if isinstance(self.n_particles, bool) or int(self.n_particles) != self.n_particles or self.n_particles < 2:
             raise ValueError(f"LammpsCellSettings.n_particles must be an integer >= 2, found {self.n_particles!r}")
         if not (math.isfinite(self.mean_stress) and self.mean_stress < 0):
-            raise ValueError(f"LammpsCellSettings.mean_stress must be < 0 (compression, Pa), found {self.mean_stress!r}")
+            raise ValueError("LammpsCellSettings.mean_stress must be < 0 (compression, Pa), "
+                             f"found {self.mean_stress!r}")
         positive = ("d50", "density", "kappa", "dt_factor", "generation_inertial_number", "inertial_number",
                     "inertial_limit", "unbalanced_limit", "stress_tolerance", "servo_time",
                     "servo_integral_factor", "servo_rate_factor", "skin", "generation_unbalanced_limit")
