@@ -194,6 +194,25 @@ def main(argv: list[str] | None = None) -> int:
             return _main(argv)
     except KeyboardInterrupt:  # before the command ran (or while the handler was put in place)
         return _interrupted_exit(line, _rank() in (None, 0))
+    except Exception as exc:  # start-up (MPI, the parser) failed before guarded ran
+        return _startup_failure(exc, _command_name(argv), "-v" in argv or "--verbose" in argv)
+
+
+def _startup_failure(exc: Exception, name: str, verbose: bool) -> int:
+    """Report a failure before the command's own error handling ran (starting MPI, building the
+    parser) as every failure is reported, on the rank it happened on; under MPI the job is then
+    ended, since the other ranks may wait in a collective this rank never joins."""
+    code, text = _report(exc, name or "", verbose)
+    _print(text.replace("granular-ms : ", "granular-ms: "))
+    if _several_ranks():
+        try:
+            from mpi4py import MPI
+
+            if MPI.Is_initialized() and not MPI.Is_finalized():
+                MPI.COMM_WORLD.Abort(code)
+        except ImportError:  # pragma: no cover - Debian's python3-mpi4py is a dependency
+            pass
+    return code
 
 
 def _interrupted_exit(line: str, reporter: bool) -> int:

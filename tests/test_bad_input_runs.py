@@ -562,6 +562,20 @@ def test_one_line_per_kind_of_failure(capsys, exc, code, text):
     assert err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_a_failure_at_start_up_is_reported_too(capsys, monkeypatch):
+    """An error before the command's own error handling (starting MPI, building the parser) is
+    one line as well, with the traceback of a bug (it was Python's bare traceback)."""
+    monkeypatch.setattr(cli, "build_parser", _raise(InputError("the parser: a broken plug-in")))
+    assert cli.main(["triaxial", "run.toml"]) == 2
+    err = capsys.readouterr().err
+    assert err == "granular-ms triaxial: error: the parser: a broken plug-in\n"
+    monkeypatch.setattr(cli, "build_parser", _raise(ZeroDivisionError("division by zero")))
+    assert cli.main(["triaxial", "run.toml"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err
+    assert err.splitlines()[-1].startswith("granular-ms triaxial: internal error (ZeroDivisionError)")
+
+
 def test_a_bug_shows_its_traceback(capsys):
     assert cli.guarded("triaxial", _raise(ZeroDivisionError("division by zero")), comm=None) == 1
     err = capsys.readouterr().err
