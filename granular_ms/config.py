@@ -75,54 +75,51 @@ def _mesh(table: Any, source: str) -> dict:
     return mesh
 
 
-def _provider(table: Any, source: str) -> dict:
+def _provider(table: Any, source: str, section: str = "provider") -> dict:
     if not isinstance(table, dict) or "name" not in table:
-        check_table(table, [keys.PROVIDER_NAME], source, "provider", ConfigError)
+        check_table(table, [keys.PROVIDER_NAME], source, section, ConfigError)
     name = table["name"]
     spec = keys.PROVIDERS.get(name) if isinstance(name, str) else None
     if spec is None:  # a plug-in: its factory checks its keys; numbers must still be finite
-        check_table({"name": name}, [keys.PROVIDER_NAME], source, "provider", ConfigError)
+        check_table({"name": name}, [keys.PROVIDER_NAME], source, section, ConfigError)
         bad = first_non_finite(table)
         if bad:
-            raise ConfigError(f"{where(source, 'provider', bad)}: must be a finite number")
+            raise ConfigError(f"{where(source, section, bad)}: must be a finite number")
         return dict(table)
-    provider = check_table(table, spec, source, "provider", ConfigError)
+    provider = check_table(table, spec, source, section, ConfigError)
     if name == "table":
         inline = [k for k in ("gamma", "mu", "beta") if k in provider]
         if "file" in provider and inline:
-            raise ConfigError(f"{where(source, 'provider', 'file')}: give either 'file' or the "
+            raise ConfigError(f"{where(source, section, 'file')}: give either 'file' or the "
                               "'gamma', 'mu', 'beta' lists, not both")
         if "file" not in provider:
             if len(inline) < 3:
                 missing = next(k for k in ("gamma", "mu", "beta") if k not in provider)
-                raise ConfigError(f"{where(source, 'provider', missing)}: missing (the table "
+                raise ConfigError(f"{where(source, section, missing)}: missing (the table "
                                   "provider needs 'file' or all of 'gamma', 'mu', 'beta')")
             lengths = {k: len(provider[k]) for k in inline}
             if len(set(lengths.values())) > 1:
-                raise ConfigError(f"{where(source, 'provider')}: gamma, mu and beta must have the "
+                raise ConfigError(f"{where(source, section)}: gamma, mu and beta must have the "
                                   f"same length, found {lengths}")
     if name == "dem" and "triaxial" in provider:
-        check_table(provider["triaxial"], keys.DEM_TRIAXIAL, source, "provider.triaxial", ConfigError)
+        check_table(provider["triaxial"], keys.DEM_TRIAXIAL, source, f"{section}.triaxial", ConfigError)
     if name == "live":
-        _live_provider(provider, source)
+        _live_provider(provider, source, section)
     return dict(table)  # as written: the factories keep their own defaults
 
 
-def _live_provider(provider: dict, source: str) -> None:
+def _live_provider(provider: dict, source: str, section: str) -> None:
     fallback = provider["fallback"]
     if isinstance(fallback, dict) and fallback.get("name") == "live":
-        raise ConfigError(f"{where(source, 'provider.fallback', 'name')}: the fallback cannot be live itself")
-    try:
-        _provider(fallback, source)
-    except ConfigError as exc:  # name the nested table
-        raise ConfigError(str(exc).replace("[provider]", "[provider.fallback]", 1)) from None
+        raise ConfigError(f"{where(source, f'{section}.fallback', 'name')}: the fallback cannot be live itself")
+    _provider(fallback, source, f"{section}.fallback")
     hot = provider.get("hot", "all")
     needs = {"region": ("region_min", "region_max"), "gamma": ("threshold",)}.get(hot, ())
     for key in needs:
         if key not in provider:
-            raise ConfigError(f"{where(source, 'provider', key)}: missing (hot = {hot!r} needs it)")
+            raise ConfigError(f"{where(source, section, key)}: missing (hot = {hot!r} needs it)")
     if hot == "region" and any(lo > hi for lo, hi in zip(provider["region_min"], provider["region_max"])):
-        raise ConfigError(f"{where(source, 'provider', 'region_max')}: below region_min")
+        raise ConfigError(f"{where(source, section, 'region_max')}: below region_min")
 
 
 def well_posed(shear: float, bulk: float, mu, beta) -> bool:

@@ -508,12 +508,16 @@ def test_demo_experiment_out_is_its_data_set(work):
 # ------------------------------------------------------------------------------ a full disk
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 300 kB file system (tmpfs) holding a good triaxial result; needs the right to mount."""
+    """A 300 kB file system (tmpfs) holding a good triaxial result. Mounting needs root: a
+    developer's unprivileged run skips the full-disk cases; as root (CI, the Debian chroots,
+    this project's machines) the mount must work."""
     disk = tmp_path / "disk"
     disk.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)],
-                      capture_output=True).returncode != 0:
-        pytest.skip("mounting a tmpfs needs root with CAP_SYS_ADMIN")
+    if os.geteuid() != 0:
+        pytest.skip("a full disk is made by mounting a small tmpfs, which needs root")
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=300k", "tmpfs", str(disk)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, f"mounting a tmpfs as root failed: {done.stderr}"
     try:
         yield disk
     finally:
