@@ -102,6 +102,57 @@ def _sweep(fill, pos, radius, skin, cell, start, members, nx, ny, nz, per_i, put
                                 per_i[i + 1] += 1
 
 
+@njit(cache=True)
+def bin_members(cell, count):
+    """Particles grouped by bin: ``cell`` (n,) the bin of each particle, ``count`` (nbins + 1,)
+    with ``count[c + 1]`` the particles in bin ``c``. Returns ``(start, members)``: bin ``c``
+    holds ``members[start[c]:start[c + 1]]``, in index order."""
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    members = np.empty(cell.shape[0], dtype=np.int64)
+    for i in range(cell.shape[0]):
+        c = cell[i]
+        members[fill[c]] = i
+        fill[c] += 1
+    return start, members
+
+
+@njit(cache=True)
+def sort_segments(offs, pair_j):
+    """Sort each ``i``'s segment ``pair_j[offs[i]:offs[i + 1]]`` in place (segments are
+    short: insertion sort)."""
+    for i in range(offs.shape[0] - 1):
+        a = offs[i]
+        b = offs[i + 1]
+        for k in range(a + 1, b):
+            v = pair_j[k]
+            m = k - 1
+            while m >= a and pair_j[m] > v:
+                pair_j[m + 1] = pair_j[m]
+                m -= 1
+            pair_j[m + 1] = v
+
+
+@njit(cache=True)
+def carry_springs(pair_i, pair_j, old_i, old_j, old_spring):
+    """Tangential springs of the new sorted pair list (q, 3): the old list's where a pair
+    persists, zero for a new pair (both lists sorted by ``(i, j)``)."""
+    total = pair_i.shape[0]
+    spring = np.zeros((total, 3))
+    o = 0
+    nold = old_i.shape[0]
+    for p in range(total):
+        ki = pair_i[p]
+        kj = pair_j[p]
+        while o < nold and (old_i[o] < ki or (old_i[o] == ki and old_j[o] < kj)):
+            o += 1
+        if o < nold and old_i[o] == ki and old_j[o] == kj:
+            spring[p, 0] = old_spring[o, 0]
+            spring[p, 1] = old_spring[o, 1]
+            spring[p, 2] = old_spring[o, 2]
+    return spring
+
+
 @njit(cache=True, error_model="numpy")
 def build_pairs(pos, radius, skin, old_i, old_j, old_spring):
     """Half neighbour list and carried springs.
@@ -125,13 +176,7 @@ def build_pairs(pos, radius, skin, old_i, old_j, old_spring):
         c = (cx * ny + cy) * nz + cz
         cell[i] = c
         count[c + 1] += 1
-    start = np.cumsum(count)
-    fill = start[:-1].copy()
-    members = np.empty(n, dtype=np.int64)
-    for i in range(n):  # particles in index order inside each cell
-        c = cell[i]
-        members[fill[c]] = i
-        fill[c] += 1
+    start, members = bin_members(cell, count)
 
     # Two passes over the same loops: count pairs per i, then fill.
     per_i = np.zeros(n + 1, dtype=np.int64)
@@ -143,33 +188,9 @@ def build_pairs(pos, radius, skin, old_i, old_j, old_spring):
     pair_j = np.empty(total, dtype=np.int64)
     put = offs[:-1].copy()
     _sweep(True, pos, radius, skin, cell, start, members, nx, ny, nz, per_i, put, pair_i, pair_j)
-    # Sort each i's segment by j (segments are short: insertion sort).
-    for i in range(n):
-        a = offs[i]
-        b = offs[i + 1]
-        for k in range(a + 1, b):
-            v = pair_j[k]
-            m = k - 1
-            while m >= a and pair_j[m] > v:
-                pair_j[m + 1] = pair_j[m]
-                m -= 1
-            pair_j[m + 1] = v
-
-    total = pair_i.shape[0]
-    spring = np.zeros((total, 3))
-    # Merge with the old sorted list.
-    o = 0
-    nold = old_i.shape[0]
-    for p in range(total):
-        ki = pair_i[p]
-        kj = pair_j[p]
-        while o < nold and (old_i[o] < ki or (old_i[o] == ki and old_j[o] < kj)):
-            o += 1
-        if o < nold and old_i[o] == ki and old_j[o] == kj:
-            spring[p, 0] = old_spring[o, 0]
-            spring[p, 1] = old_spring[o, 1]
-            spring[p, 2] = old_spring[o, 2]
-    pair_force = np.zeros((total, 3))
+    sort_segments(offs, pair_j)
+    spring = carry_springs(pair_i, pair_j, old_i, old_j, old_spring)
+    pair_force = np.zeros((pair_i.shape[0], 3))
     return pair_i, pair_j, spring, pair_force
 
 
@@ -184,4 +205,4 @@ def brute_force_pairs(pos: np.ndarray, radius: np.ndarray, skin: float) -> np.nd
     return np.stack([i, j], axis=1).astype(np.int64)
 
 
-__all__ = ["brute_force_pairs", "build_pairs"]
+__all__ = ["bin_members", "brute_force_pairs", "build_pairs", "carry_springs", "sort_segments"]

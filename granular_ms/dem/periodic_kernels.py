@@ -50,6 +50,8 @@ import math
 import numpy as np
 from numba import njit
 
+from granular_ms.dem.neighbours import bin_members, carry_springs, sort_segments
+
 from granular_ms.dem.kernels import (P_ALPHA, P_DT, P_KN, P_KT, P_MU, P_SKIN, P_ZN, P_ZT, _local_damping,
                                      pair_contact)
 
@@ -198,13 +200,7 @@ def build_periodic_pairs(s, h, radius, skin, old_i, old_j, old_spring):
             c = c * nb[a] + k
         cell[i] = c
         count[c + 1] += 1
-    start = np.cumsum(count)
-    fill = start[:-1].copy()
-    members = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        c = cell[i]
-        members[fill[c]] = i
-        fill[c] += 1
+    start, members = bin_members(cell, count)
     per_i = np.zeros(n + 1, dtype=np.int64)
     dummy = np.empty(0, dtype=np.int64)
     _sweep(False, s, h, radius, skin, cell, start, members, nb, per_i, dummy, dummy, dummy)
@@ -214,28 +210,8 @@ def build_periodic_pairs(s, h, radius, skin, old_i, old_j, old_spring):
     pair_j = np.empty(total, dtype=np.int64)
     put = offs[:-1].copy()
     _sweep(True, s, h, radius, skin, cell, start, members, nb, per_i, put, pair_i, pair_j)
-    for i in range(n):  # sort each i's segment by j
-        a = offs[i]
-        b = offs[i + 1]
-        for k in range(a + 1, b):
-            v = pair_j[k]
-            m = k - 1
-            while m >= a and pair_j[m] > v:
-                pair_j[m + 1] = pair_j[m]
-                m -= 1
-            pair_j[m + 1] = v
-    spring = np.zeros((total, 3))
-    o = 0
-    nold = old_i.shape[0]
-    for p in range(total):  # merge with the old sorted list
-        ki = pair_i[p]
-        kj = pair_j[p]
-        while o < nold and (old_i[o] < ki or (old_i[o] == ki and old_j[o] < kj)):
-            o += 1
-        if o < nold and old_i[o] == ki and old_j[o] == kj:
-            spring[p, 0] = old_spring[o, 0]
-            spring[p, 1] = old_spring[o, 1]
-            spring[p, 2] = old_spring[o, 2]
+    sort_segments(offs, pair_j)
+    spring = carry_springs(pair_i, pair_j, old_i, old_j, old_spring)
     pair_force = np.zeros((total, 3))
     return pair_i, pair_j, spring, pair_force, min(w[0], min(w[1], w[2])), cut
 
@@ -304,6 +280,27 @@ def periodic_forces(dt_spring, s, h, L, vel, omega, radius, mass, pair_i, pair_j
         else:
             pair_touch[p] = 0
     return nc, sum_d2
+
+
+@njit(cache=True, inline="always")
+def _half_kick(force, torque, vel, omega, inv_mass, inv_inertia, L, alpha, half):
+    """Half a kick of the fluctuation velocities, ``dv = (F/m − L v) dt/2`` (``half`` = dt/2),
+    and of the spins, with Cundall's local damping ``alpha``."""
+    for i in range(vel.shape[0]):
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        v0 = vel[i, 0]
+        v1 = vel[i, 1]
+        v2 = vel[i, 2]
+        for a in range(3):
+            f = force[i, a]
+            t = torque[i, a]
+            if alpha > 0.0:
+                f = _local_damping(f, vel[i, a], alpha)
+                t = _local_damping(t, omega[i, a], alpha)
+            lv = L[a, 0] * v0 + L[a, 1] * v1 + L[a, 2] * v2
+            vel[i, a] += half * (f * im - lv)
+            omega[i, a] += half * t * ii
 
 
 @njit(cache=True, error_model="numpy")
@@ -382,22 +379,7 @@ def run_periodic_block(nsteps, s, vel, omega, force, torque, radius, mass, inv_m
         rate_v = L[0, 0] + L[1, 1] + L[2, 2]
         if abs(rate_v) > stats[T_RATEMAX]:
             stats[T_RATEMAX] = abs(rate_v)
-        # half kick (fluctuation velocities: F/m - L v)
-        for i in range(n):
-            im = inv_mass[i]
-            ii = inv_inertia[i]
-            v0 = vel[i, 0]
-            v1 = vel[i, 1]
-            v2 = vel[i, 2]
-            for a in range(3):
-                f = force[i, a]
-                t = torque[i, a]
-                if alpha > 0.0:
-                    f = _local_damping(f, vel[i, a], alpha)
-                    t = _local_damping(t, omega[i, a], alpha)
-                lv = L[a, 0] * v0 + L[a, 1] * v1 + L[a, 2] * v2
-                vel[i, a] += half * (f * im - lv)
-                omega[i, a] += half * t * ii
+        _half_kick(force, torque, vel, omega, inv_mass, inv_inertia, L, alpha, half)
         # the cell, then the drift in scaled coordinates with the mid-step cell
         h_new = cell_propagator(L, dt) @ h
         for a in range(3):
@@ -448,21 +430,7 @@ def run_periodic_block(nsteps, s, vel, omega, force, torque, radius, mass, inv_m
                 return pair_i, pair_j, spring, pair_force, pair_branch, pair_touch
         nc, sum_d2 = periodic_forces(dt, s, h, L, vel, omega, radius, mass, pair_i, pair_j, spring,
                                      pair_force, pair_branch, pair_touch, force, torque, virial, prm)
-        for i in range(n):
-            im = inv_mass[i]
-            ii = inv_inertia[i]
-            v0 = vel[i, 0]
-            v1 = vel[i, 1]
-            v2 = vel[i, 2]
-            for a in range(3):
-                f = force[i, a]
-                t = torque[i, a]
-                if alpha > 0.0:
-                    f = _local_damping(f, vel[i, a], alpha)
-                    t = _local_damping(t, omega[i, a], alpha)
-                lv = L[a, 0] * v0 + L[a, 1] * v1 + L[a, 2] * v2
-                vel[i, a] += half * (f * im - lv)
-                omega[i, a] += half * t * ii
+        _half_kick(force, torque, vel, omega, inv_mass, inv_inertia, L, alpha, half)
         vol = abs(np.linalg.det(h))
         p = (virial[0, 0] + virial[1, 1] + virial[2, 2]) / (3.0 * vol)
         k_affine = kn * sum_d2 / (9.0 * vol)
