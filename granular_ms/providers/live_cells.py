@@ -45,6 +45,7 @@ class LiveCellField:
         self.farm: Farm | None = None
         self.hot_ids: np.ndarray = np.zeros(0, dtype=np.int64)  # this rank's hot elements
         self.commits = 0
+        self._grouped: tuple[np.ndarray, elements.Elements] | None = None  # (centres, their elements)
 
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
         if query.strain_increment is None or query.stress is None:
@@ -54,7 +55,7 @@ class LiveCellField:
             give_comm(self.fallback, self.comm)
             self.farm = Farm(self.make_cell, self.comm, self.max_halvings)
         mu, beta = (np.array(a, dtype=float) for a in self.fallback(query))
-        el = elements.group(query.cell_centres, query.bounds, self.comm)
+        el = self._elements(query)
         hot = self.hot.select(el.ids, el.centres, el.mean(query.gamma))
         increment = tensors.deviator(el.mean(query.strain_increment))
         p = tensors.mean_stress(el.mean(query.stress))
@@ -70,6 +71,20 @@ class LiveCellField:
         at = answered[el.of_point]
         mu[at], beta[at] = el.spread(mu_e)[at], el.spread(beta_e)[at]
         return mu, beta
+
+    def _elements(self, query: PointQuery) -> elements.Elements:
+        """The points' elements, numbered once: the mesh does not change within a run (every
+        rank checks its own points and they agree, so the numbering, collective, is redone on
+        all ranks or none)."""
+        same = self._grouped is not None and np.array_equal(self._grouped[0], query.cell_centres)
+        if self.comm is not None and self.comm.size > 1:
+            from mpi4py import MPI
+
+            same = self.comm.allreduce(same, op=MPI.LAND)
+        if not same:
+            self._grouped = (np.array(query.cell_centres, copy=True),
+                             elements.group(query.cell_centres, query.bounds, self.comm))
+        return self._grouped[1]
 
     def commit(self) -> None:
         self.commits += 1
