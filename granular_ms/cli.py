@@ -191,11 +191,12 @@ def main(argv: list[str] | None = None) -> int:
     line = _interrupted(_command_name(argv))
     try:
         with interrupts.installed(line, _launcher()):
-            return _main(argv)
+            code = _main(argv)
     except KeyboardInterrupt:  # before the command ran (or while the handler was put in place)
-        return _interrupted_exit(line, _rank() in (None, 0))
+        code = _interrupted_exit(line, _rank() in (None, 0))
     except Exception as exc:  # start-up (MPI, the parser) failed before guarded ran
-        return _startup_failure(exc, _command_name(argv), "-v" in argv or "--verbose" in argv)
+        code = _startup_failure(exc, _command_name(argv), "-v" in argv or "--verbose" in argv)
+    return leave(code)
 
 
 def _startup_failure(exc: Exception, name: str, verbose: bool) -> int:
@@ -212,6 +213,18 @@ def _startup_failure(exc: Exception, name: str, verbose: bool) -> int:
                 MPI.COMM_WORLD.Abort(code)
         except ImportError:  # pragma: no cover - Debian's python3-mpi4py is a dependency
             pass
+    return code
+
+
+def leave(code: int) -> int:
+    """``code``; but a rank of several that was interrupted (130) leaves at once, without
+    ``MPI_Finalize``: ``mpirun`` is ending the job, and Open MPI 4's ``mpirun`` crashed now
+    and then (a segmentation fault in ``PMIx_server_finalize``, status -11) when the ranks
+    finalised MPI while it tore the job down. For the end of a program (``sys.exit(leave(...))``)."""
+    if code == 130 and _several_ranks():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
 
 

@@ -285,11 +285,11 @@ def run_script(name: str, main) -> None:
     ending), the exit status."""
     import sys
 
-    from granular_ms.cli import guarded
+    from granular_ms.cli import guarded, leave
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("granular_ms.continuum").setLevel(logging.WARNING)
-    sys.exit(guarded(name, lambda: main() and 0))
+    sys.exit(leave(guarded(name, lambda: main() and 0)))
 
 
 def register(sub) -> None:
