@@ -56,19 +56,32 @@ def _owner() -> str:
     return f"{socket.gethostname().replace('-', '_')}-{os.getpid()}"
 
 
+def _gone(pid: int) -> bool:
+    """True when process ``pid`` has ended: it does not exist, or it is a zombie (killed, and
+    not yet reaped: Open MPI 5's mpirun, interrupted, exits without reaping the ranks it
+    killed, and a rerun may start before init has)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rpartition(")")[2].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+    except (OSError, IndexError):
+        return False
+
+
 def _remove_dead_stagings(out: Path) -> None:
     """Staging directories of runs that were killed (their process is gone) on this machine."""
     host = _owner().rsplit("-", 1)[0]
     for path in out.parent.glob(f"{_staging_prefix(out)}{host}-*"):
         pid = path.name[len(_staging_prefix(out)) + len(host) + 1:].split("-")[0]
-        if not pid.isdigit() or int(pid) == os.getpid():
-            continue
-        try:
-            os.kill(int(pid), 0)
-        except ProcessLookupError:
+        if pid.isdigit() and int(pid) != os.getpid() and _gone(int(pid)):
             shutil.rmtree(path, ignore_errors=True)
-        except PermissionError:
-            pass
 
 
 def check_target(out: str | os.PathLike, option: str = "--out",

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import os
 import socket
+import subprocess
+import time
 
 import pytest
 
@@ -119,6 +121,27 @@ def test_staging_of_a_killed_run_is_cleared(tmp_path):
     with staged(out) as stage:
         (stage / "f").write_text("1")
     assert not dead.exists() and _hidden(out) == [elsewhere.name]  # another machine's: kept
+
+
+def test_staging_of_a_killed_run_not_yet_reaped_is_cleared(tmp_path):
+    # interrupted, Open MPI 5's mpirun exits without reaping the ranks it killed
+    out = tmp_path / "out"
+    host = socket.gethostname().replace("-", "_")
+    zombie = subprocess.Popen(["true"])
+    time.sleep(0.5)  # ended, not waited for
+    alive = subprocess.Popen(["sleep", "30"])
+    dead = tmp_path / f".out.staging-{host}-{zombie.pid}-abc"
+    running = tmp_path / f".out.staging-{host}-{alive.pid}-abc"
+    dead.mkdir()
+    running.mkdir()
+    try:
+        with staged(out) as stage:
+            (stage / "f").write_text("1")
+    finally:
+        alive.kill()
+        alive.wait()
+        zombie.wait()
+    assert _hidden(out) == [running.name]
 
 
 @pytest.mark.parametrize("target, message", [
