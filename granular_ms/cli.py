@@ -135,6 +135,17 @@ def _report(exc: BaseException, name: str, verbose: bool) -> tuple[int, str]:
     return 1, bug()
 
 
+def _exit_status(exc: SystemExit, name: str) -> tuple[int, str | None]:
+    """Exit code and text of a ``sys.exit`` inside a command, as Python itself reads it: None is
+    success, an integer is the code, anything else is a message and exit 1 (Python prints it;
+    kept silent, a failing rank would end with status 1 and no word)."""
+    if exc.code is None:
+        return 0, None
+    if isinstance(exc.code, int):
+        return exc.code, None
+    return 1, f"granular-ms {name}: error: {exc.code}"
+
+
 def _print(text: str | None) -> None:
     if text:
         print(text, file=sys.stderr, flush=True)
@@ -169,7 +180,10 @@ def _finish(comm, code: int, text: str | None, agreement, shown: bool = False) -
     if agreement.code == 0:
         return 0
     reporter = agreement.reporter
-    if reporter == comm.rank == 0:
+    if reporter is None and comm.rank == 0:
+        # no rank has a word to say (a code without a message): say that much, never nothing
+        _print(f"granular-ms: failed with status {agreement.code} and no message")
+    elif reporter == comm.rank == 0:
         _print(text)
     elif reporter == comm.rank:
         parallel.send_text(side, text, 0, _MESSAGE_TAG, parallel.FAILURE_WAIT)
@@ -272,8 +286,8 @@ def guarded(name: str, fn, verbose: bool = False, comm=False) -> int:
         with interrupts.installed(_interrupted(name), None if comm is None else _launcher()):
             try:
                 code = int(fn() or 0)
-            except SystemExit as exc:
-                code = exc.code if isinstance(exc.code, int) else 1
+            except SystemExit as exc:  # sys.exit(None | int | message), also from a library
+                code, text = _exit_status(exc, name)
             except BaseException as exc:  # every failure is reported, Ctrl-C too
                 code, text = _report(exc, name, verbose)
                 agreement = getattr(exc, "granular_ms_agreement", None)

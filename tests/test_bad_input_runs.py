@@ -4,7 +4,8 @@ Every case runs ``granular-ms`` in a subprocess (serially or under ``mpirun -n 2
 timeout that fails the test) and checks the exit code, the one error line naming the file,
 key or option, that no traceback is printed, and that a previous result in ``--out`` is
 byte-identical afterwards, with no staging directory left next to it. The cases launch
-``mpirun`` themselves, so they carry no ``mpi`` marker and run once, in the serial pass.
+``mpirun`` themselves, so they carry no ``mpi`` marker and run once, in the serial pass (the
+in-process cases of the error path at the end run in the MPI pass too).
 
 ``GRANULAR_MS_CASE_TABLE=FILE`` writes the table of cases (command, exit code, message) to
 ``FILE`` (``scripts/bad-input-table``).
@@ -17,6 +18,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -564,6 +566,32 @@ def test_one_line_per_kind_of_failure(capsys, exc, code, text):
     err = capsys.readouterr().err
     assert err.startswith(f"granular-ms triaxial: {text}")
     assert err.count("\n") == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("status, code, err", [
+    (None, 0, ""),
+    (3, 3, ""),
+    ("cannot go on", 1, "granular-ms triaxial: error: cannot go on\n"),
+], ids=["none", "integer", "message"])
+def test_sys_exit_inside_a_command_is_read_as_python_reads_it(capsys, status, code, err):
+    # sys.exit(None) is a success, and a message is printed: kept silent, a library's
+    # sys.exit("...") ended a rank with status 1 and no word
+    def fn():
+        sys.exit(status)
+    assert cli.guarded("triaxial", fn, comm=None) == code
+    assert capsys.readouterr().err == err
+
+
+@pytest.mark.mpi
+def test_a_status_without_a_message_on_several_ranks_is_still_reported(capsys):
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    if comm.size < 2:
+        pytest.skip("needs several ranks")
+    assert cli.guarded("triaxial", lambda: 4 if comm.rank == comm.size - 1 else 0, comm=comm) == 4
+    err = capsys.readouterr().err
+    assert err == ("granular-ms: failed with status 4 and no message\n" if comm.rank == 0 else "")
 
 
 def test_a_failure_at_start_up_is_reported_too(capsys, monkeypatch):
