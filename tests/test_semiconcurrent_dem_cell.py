@@ -36,7 +36,7 @@ def test_the_farm_answers_what_the_cell_answers_driven_directly(tmp_path):
     assert farm.cells[4].accepted_increments == 2
     assert not np.array_equal(farm.cells[4].cell.h, farm.cells[9].cell.h)  # seeded per element
     saved, info = load_cell(tmp_path / "cell_4.npz")  # checkpointed at each accepted step
-    assert info == {"accepted_increments": 2}
+    assert info["accepted_increments"] == 2 and info["settings"]["block_steps"] == 200
     assert np.array_equal(saved.s, farm.cells[4].cell.s)
 
 

@@ -89,7 +89,37 @@ class DemGrainCell:
         self.cell.commit()
         self.accepted_increments = self._increments
         if self.checkpoint is not None:
-            self.cell.save(self.checkpoint, {"accepted_increments": self.accepted_increments})
+            self.save(self.checkpoint)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the accepted state (the cell as committed, the settings and the count of
+        accepted increments) to ``path`` (.npz, atomically); :meth:`load` continues from it bit
+        for bit. Call it after :meth:`accept`: it writes the committed state, not the current."""
+        current = self.cell.state_dict()
+        self.cell.rollback()  # the committed state is the one written
+        try:
+            return self.cell.save(path, {"accepted_increments": self.accepted_increments,
+                                         "settings": dataclasses.asdict(self.settings)})
+        finally:
+            self.cell.load_state_dict(current)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, checkpoint: str | os.PathLike | None = None) -> "DemGrainCell":
+        """The cell saved by :meth:`save` at ``path``, its accepted state committed; it goes on
+        bit for bit as the saved cell would have. ``checkpoint``: the file its accepts write."""
+        from granular_ms.dem.checkpoint import CheckpointError
+        from granular_ms.dem.periodic import load_cell
+
+        cell, info = load_cell(path)
+        try:
+            settings = CellSettings(**info["settings"])
+            accepted = int(info["accepted_increments"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"grain cell checkpoint {path}: field 'info' lacks the settings or the "
+                                  f"count of accepted increments ({exc})") from None
+        out = cls(cell, settings, checkpoint)
+        out.accepted_increments = out._increments = accepted
+        return out
 
     def revert(self) -> None:
         self.cell.rollback()
