@@ -192,6 +192,9 @@ def lammps_available() -> tuple[bool, str]:
     return True, ""
 
 
+#: Format name of :meth:`LammpsCell.save`'s files.
+CHECKPOINT_FORMAT = "granular-ms-lammps-cell"
+
 _HISTORY_ID = re.compile(r"^NEIGH_HISTORY_HH(_DUMMY)?(\d+)$")
 
 
@@ -279,7 +282,7 @@ class LammpsCell:
     """
 
     def __init__(self, settings: LammpsCellSettings | None = None, seed: int = 0, comm=None,
-                 _arrays: tuple | None = None):
+                 _arrays: tuple | None = None, _dt: float | None = None, _saved: dict | None = None):
         from lammps import lammps
         from mpi4py import MPI
 
@@ -295,7 +298,10 @@ class LammpsCell:
         self.lmp = lammps(comm=self.comm, cmdargs=["-screen", "none", "-log", self._log, "-nocite"])
         self._finalizer = weakref.finalize(self, LammpsCell._cleanup, self.lmp, self.workdir, self.comm.rank == 0)
 
-        if _arrays is None:
+        if _saved is not None:
+            positions, diameters, h = None, _saved["diameters"], None
+            _dt = float(_saved["meta"]["dt"])
+        elif _arrays is None:
             rng = np.random.default_rng(self.seed)
             diameters = RadiusDistribution(s.distribution, s.d50, s.spread).sample_diameters(s.n_particles, rng)
             length = (np.sum(np.pi / 6 * diameters**3) / s.initial_solid_fraction) ** (1.0 / 3.0)
@@ -306,6 +312,8 @@ class LammpsCell:
         self.diameters = np.asarray(diameters, dtype=float)
         masses = s.density * np.pi / 6 * self.diameters**3
         self.dt = s.dt_factor * critical_time_step(self.contact.kn, self.contact.kt, float(masses.min()))
+        if _dt is not None:  # given exactly (a packing of another engine)
+            self.dt = float(_dt)
         m_ref = 0.5 * s.density * np.pi / 6 * s.d50**3  # effective mass of two d50 spheres
         self.gamma_n = 2 * self.contact.zeta_n * math.sqrt(self.contact.kn / m_ref)
         self.gamma_t = 2 * self.contact.zeta_t * math.sqrt(self.contact.kt / m_ref)
@@ -316,6 +324,9 @@ class LammpsCell:
         self.bulk_modulus = 6 * 0.62 * self.contact.kn / (3 * np.pi * s.d50)
         side = (self.grain_volume / 0.62) ** (1.0 / 3.0)
         self.transit_time = side / math.sqrt(self.bulk_modulus / (0.62 * s.density))
+        if _saved is not None:
+            self._resume(_saved)
+            return
         self.center = np.asarray(h, dtype=float) @ np.full(3, 0.5)
         self._write_data(np.asarray(positions, dtype=float), np.asarray(h, dtype=float))
         self.lmp.commands_list(["units si", "atom_style sphere", "boundary p p p", "atom_modify map array",
@@ -336,7 +347,7 @@ class LammpsCell:
     # ------------------------------------------------------------------ construction helpers
     @classmethod
     def from_arrays(cls, positions, diameters, box, settings: LammpsCellSettings | None = None,
-                    comm=None) -> "LammpsCell":
+                    comm=None, dt: float | None = None) -> "LammpsCell":
         """A cell of the given grains (positions (n, 3), diameters (n,), m) in the box ``box``
         (3×3 upper triangular, columns the cell's edge vectors, lower corner at the origin);
         the grains start at rest, nothing is generated."""
@@ -354,7 +365,32 @@ class LammpsCell:
             raise ValueError("from_arrays: positions must be finite and diameters > 0")
         s = settings if settings is not None else LammpsCellSettings()
         s = s.replace(n_particles=len(positions))
-        return cls(s, seed=0, comm=comm, _arrays=(positions, diameters, box))
+        return cls(s, seed=0, comm=comm, _arrays=(positions, diameters, box), _dt=dt)
+
+    @classmethod
+    def from_periodic_cell(cls, cell, settings: LammpsCellSettings | None = None, comm=None) -> "LammpsCell":
+        """The grains of a built-in :class:`~granular_ms.dem.periodic.PeriodicCell` (positions,
+        diameters, cell matrix, contact law, density, time step) in a LAMMPS cell, at rest and
+        without tangential springs (LAMMPS takes no contact history from outside). The cell
+        matrix ``h = Q R`` (``Q`` a rotation, ``R`` upper triangular) becomes LAMMPS's box
+        ``R``, the grains are turned by ``Qᵀ``, and the cell keeps ``Qᵀ`` as its rotation, so
+        that drives and stresses stay in the built-in cell's frame. ``settings`` gives the rest
+        (its ``contact``, ``density``, ``d50`` and ``dt_factor`` are replaced by the cell's)."""
+        h = np.asarray(cell.h, dtype=float)
+        q, r = _qr_positive(h)
+        s = np.linalg.solve(r, (q.T @ cell.positions.T)).T  # fractional coordinates in R
+        s -= np.floor(s)
+        positions = s @ r.T
+        diameters = 2.0 * np.asarray(cell.radius, dtype=float)
+        m_min = float(np.min(cell.mass))
+        dt_factor = cell.dt / critical_time_step(cell.contact.kn, cell.contact.kt, m_min)
+        base = settings if settings is not None else LammpsCellSettings()
+        base = base.replace(contact=cell.contact, density=float(cell.density), dt_factor=float(dt_factor),
+                            n_particles=len(diameters))
+        out = cls.from_arrays(positions, diameters, r, base, comm=comm, dt=float(cell.dt))
+        out.rotation = q.T.copy()
+        out.accept()
+        return out
 
     def _write_data(self, positions: np.ndarray, h: np.ndarray) -> None:
         self._data = os.path.join(self.workdir, "grains.data")
@@ -733,6 +769,83 @@ class LammpsCell:
         self.total_steps = st["total_steps"]
         self._measure()
 
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: str | os.PathLike) -> str:
+        """Write the accepted state to ``path`` (one ``.npz``, format :data:`CHECKPOINT_FORMAT`,
+        written atomically; collective): the accepted LAMMPS restart file as the cell last read
+        it, the cell's own state (``Q``, servo, box rates), its settings, grains and time step.
+        :meth:`load` goes on from it as this cell goes on after its last accept."""
+        import json
+
+        from granular_ms.atomic import atomic_write
+        from granular_ms.npzformat import save_npz
+
+        if self.comm.rank == 0:
+            with open(self._restart, "rb") as fh:
+                restart = np.frombuffer(fh.read(), dtype=np.uint8)
+            st = self._accepted
+            own = {"rotation": st["rotation"].tolist(), "rate": st["rate"].tolist(),
+                   "lo_rate": st["lo_rate"].tolist(), "center": st["center"].tolist(),
+                   "servo": st["servo"], "servo_limit": st["servo_limit"], "total_steps": st["total_steps"],
+                   "history": st["history"]}
+            settings = dataclasses.asdict(self.settings)
+            meta = {"settings": settings, "seed": self.seed, "dt": self.dt, "packing": self.packing, "own": own}
+            data = {"format": np.array(CHECKPOINT_FORMAT), "format_version": np.array(1),
+                    "restart": restart, "diameters": self.diameters, "meta": np.array(json.dumps(meta))}
+            atomic_write(path, lambda fh: save_npz(fh, data))
+        self.comm.Barrier()
+        return str(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, comm=None) -> "LammpsCell":
+        """The cell saved by :meth:`save` at ``path`` in a new LAMMPS instance on ``comm``
+        (default ``COMM_SELF``). On as many ranks as the saved cell, it goes on bit for bit
+        (the accepted state is always the file read back, see the module docstring)."""
+        import json
+
+        from mpi4py import MPI
+
+        from granular_ms.dem.checkpoint import CheckpointError
+        from granular_ms.npzformat import open_npz
+
+        comm = comm if comm is not None else MPI.COMM_SELF
+        payload = None
+        if comm.rank == 0:
+            where = f"LAMMPS cell checkpoint {path}"
+            try:
+                with open_npz(path, where, CheckpointError) as npz:
+                    if "format" not in npz.files or npz.scalar("format", str) != CHECKPOINT_FORMAT:
+                        raise CheckpointError(f"{where}: not a {CHECKPOINT_FORMAT} file")
+                    meta = json.loads(npz.scalar("meta", str))
+                    payload = {"restart": np.asarray(npz["restart"], dtype=np.uint8).tobytes(),
+                               "diameters": np.asarray(npz["diameters"], dtype=float), "meta": meta}
+            except CheckpointError as exc:
+                payload = exc
+        payload = comm.bcast(payload, root=0)
+        if isinstance(payload, Exception):
+            raise payload
+        meta = payload["meta"]
+        settings = dict(meta["settings"])
+        if settings.get("contact") is not None:
+            settings["contact"] = ContactParameters.from_dict(settings["contact"])
+        return cls(LammpsCellSettings(**settings), seed=int(meta["seed"]), comm=comm, _saved=payload)
+
+    def _resume(self, saved: dict) -> None:
+        """The rest of ``__init__`` for :meth:`load`."""
+        meta = saved["meta"]
+        self.packing = dict(meta["packing"])
+        if self.comm.rank == 0:
+            with open(self._restart, "wb") as fh:
+                fh.write(saved["restart"])
+        self.comm.Barrier()
+        own = meta["own"]
+        self.servo = self._make_servo(self.settings.mean_stress, drive=True)
+        self._accepted = {"rotation": np.array(own["rotation"]), "rate": np.array(own["rate"]),
+                          "lo_rate": np.array(own["lo_rate"]), "center": np.array(own["center"]),
+                          "servo": dict(own["servo"]), "servo_limit": float(own["servo_limit"]),
+                          "total_steps": int(own["total_steps"]), "history": int(own["history"])}
+        self._restore()
+
     def accept(self) -> None:
         self._fold_box()
         self.lmp.commands_list([f"log {self._log}", f"write_restart {self._restart}"])
@@ -743,4 +856,5 @@ class LammpsCell:
         self._restore()
 
 
-__all__ = ["LammpsCell", "LammpsCellSettings", "lammps_available", "log_strain", "random_sequential_addition"]
+__all__ = ["CHECKPOINT_FORMAT", "LammpsCell", "LammpsCellSettings", "lammps_available", "log_strain",
+           "random_sequential_addition"]
