@@ -6,11 +6,19 @@ mean stress) and answer μ, β for the element's points; the other points, and a
 whose cell has not answered yet, get the ``fallback`` field's values. The cells are driven only
 by accepted steps, so a cut step leaves them as they are: :meth:`LiveCellField.rollback` has
 nothing to undo.
+
+**Checkpoints.** With ``checkpoint`` (a directory), every accepted step (:meth:`LiveCellField.commit`)
+writes each cell's accepted state and the farm's (placement, last answers, the latched hot
+elements) to ``checkpoint/step_<n>/``, ``n`` the count of accepted steps, and names the set in
+``checkpoint/latest.json`` (:meth:`~granular_ms.semiconcurrent.farm.Farm.save`).
+:meth:`LiveCellField.restore` makes a new field start from such a set: driven by the same
+queries, it answers what the field that wrote it answers next.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -32,14 +40,22 @@ class LiveCellField:
         fallback: the PIV field of the points without an answering cell.
         hot: which elements own a cell (default: all).
         max_halvings: how often a cell that does not reach equilibrium is retried in halves.
+        checkpoint: directory of the per-step checkpoints (None: none are written).
+        load_cell: ``load_cell(path)`` -> the cell saved there (for :meth:`restore`).
+        ranks_per_cell: ranks that run each cell together (see :class:`~granular_ms.semiconcurrent.farm.Farm`).
     """
 
     drive = "local"
     comm = None
 
     def __init__(self, make_cell: Callable[[int, float], GrainCell], fallback: PIVField,
-                 hot: HotElements | None = None, max_halvings: int = 3):
+                 hot: HotElements | None = None, max_halvings: int = 3, checkpoint=None,
+                 load_cell: Callable[..., GrainCell] | None = None, ranks_per_cell: int = 1):
         self.make_cell, self.fallback = make_cell, fallback
+        self.checkpoint = None if checkpoint is None else Path(checkpoint)
+        self.load_cell = load_cell
+        self.ranks_per_cell = int(ranks_per_cell)
+        self._restore_from: Path | None = None
         self.hot = hot if hot is not None else HotElements()
         self.max_halvings = max_halvings
         self.farm: Farm | None = None
@@ -53,7 +69,11 @@ class LiveCellField:
                              "solver's query")
         if self.farm is None:
             give_comm(self.fallback, self.comm)
-            self.farm = Farm(self.make_cell, self.comm, self.max_halvings)
+            self.farm = Farm(self.make_cell, self.comm, self.max_halvings, self.ranks_per_cell)
+            if self._restore_from is not None:
+                got = self.farm.restore(self._restore_from, self.load_cell)
+                self.commits = int(got["extra"].get("commits", got["step"]))
+                self.hot._latched = set(int(i) for i in got["extra"].get("latched", []))
         mu, beta = (np.array(a, dtype=float) for a in self.fallback(query))
         el = self._elements(query)
         hot = self.hot.select(el.ids, el.centres, el.mean(query.gamma))
@@ -88,7 +108,17 @@ class LiveCellField:
 
     def commit(self) -> None:
         self.commits += 1
+        if self.checkpoint is not None and self.farm is not None:
+            self.farm.save(self.checkpoint, self.commits,
+                           {"commits": self.commits, "latched": sorted(int(i) for i in self.hot._latched)})
         notify(self.fallback, "commit")
+
+    def restore(self, directory) -> None:
+        """Start from the last complete checkpoint set in ``directory`` (see the module
+        docstring) at the first query; needs ``load_cell``. The fallback field starts anew."""
+        if self.load_cell is None:
+            raise InputError("provider 'live cells': restoring from a checkpoint needs load_cell")
+        self._restore_from = Path(directory)
 
     def rollback(self) -> None:
         notify(self.fallback, "rollback")

@@ -14,11 +14,17 @@ reported (:attr:`Farm.reports`, and a warning).
 
 from __future__ import annotations
 
+import json
 import logging
+import os
+import shutil
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
+from granular_ms.atomic import atomic_write
+from granular_ms.errors import InputError
 from granular_ms.semiconcurrent.cell import CellAnswer, GrainCell
 
 log = logging.getLogger(__name__)
@@ -32,19 +38,44 @@ class Farm:
 
     ``make_cell(element_id, mean_stress)`` builds the cell of an element (seeded from the id,
     prepared at the element's mean stress, Pa, tension positive) on the rank that runs it.
+
+    ``ranks_per_cell`` > 1 runs each cell on a group of that many ranks (``comm``'s size must
+    be a multiple of it): the ranks ``g·r … g·r + r − 1`` form group ``g``, on the
+    sub-communicator :attr:`cell_comm`; cells are placed on groups, every rank of a group makes
+    and drives the group's cells together (``make_cell(element_id, mean_stress,
+    comm=cell_comm)``), and the group's first rank sends their answers back.
     """
 
-    def __init__(self, make_cell: Callable[[int], GrainCell], comm=None, max_halvings: int = 3):
+    def __init__(self, make_cell: Callable[..., GrainCell], comm=None, max_halvings: int = 3,
+                 ranks_per_cell: int = 1):
         self.make_cell = make_cell
         self.comm = comm
         self.max_halvings = int(max_halvings)
         self.size = 1 if comm is None else comm.size
         self.rank = 0 if comm is None else comm.rank
-        self.owner: dict[int, int] = {}  # element id -> rank, the same on every rank
-        self.load = np.zeros(self.size)  # declared cost per rank
-        self.cells: dict[int, GrainCell] = {}  # this rank's cells
+        self.ranks_per_cell = int(ranks_per_cell)
+        if self.ranks_per_cell < 1 or self.size % self.ranks_per_cell:
+            raise InputError(f"[provider] ranks_per_cell = {ranks_per_cell!r}: the number of ranks "
+                             f"({self.size}) must be a multiple of it")
+        self.groups = self.size // self.ranks_per_cell
+        self.group = self.rank // self.ranks_per_cell
+        self.cell_comm = None
+        if self.ranks_per_cell > 1:
+            self.cell_comm = comm.Split(self.group, self.rank)
+        self.owner: dict[int, int] = {}  # element id -> group, the same on every rank
+        self.load = np.zeros(self.groups)  # declared cost per group
+        self.costs: dict[int, float] = {}  # element id -> declared cost, the same on every rank
+        self.cells: dict[int, GrainCell] = {}  # this rank's (group's) cells
         self.answers: dict[int, tuple[float, float]] = {}  # last (mu, beta) of this rank's cells
         self.reports: list[dict] = []  # retries and failures of this rank's cells
+
+    def _members(self, group: int) -> range:
+        return range(group * self.ranks_per_cell, (group + 1) * self.ranks_per_cell)
+
+    def _new_cell(self, i: int, p: float) -> GrainCell:
+        if self.cell_comm is None:
+            return self.make_cell(i, p)
+        return self.make_cell(i, p, comm=self.cell_comm)
 
     # ------------------------------------------------------------------ placement
     def _place(self, wanted: set[int]) -> list[int]:
@@ -52,9 +83,9 @@ class Farm:
         ids = sorted(wanted if self.comm is None else set().union(*self.comm.allgather(wanted)))
         new = [i for i in ids if i not in self.owner]
         for i in new:  # cost 1 each until the cells declare theirs (_made)
-            r = int(np.argmin(self.load))
-            self.owner[i] = r
-            self.load[r] += 1.0
+            g = int(np.argmin(self.load))
+            self.owner[i] = g
+            self.load[g] += 1.0
         return new
 
     def _made(self, new: list[int], costs: dict[int, float]) -> None:
@@ -65,6 +96,7 @@ class Farm:
             costs = {k: v for d in self.comm.allgather(costs) for k, v in d.items()}
         for i in new:
             self.load[self.owner[i]] += costs[i] - 1.0
+            self.costs[i] = float(costs[i])
 
     # ------------------------------------------------------------------ one step
     def drive(self, requests: dict[int, tuple[np.ndarray, float]]) -> dict[int, tuple[float, float]]:
@@ -76,7 +108,8 @@ class Farm:
         new = self._place(set(requests))
         outgoing = [dict() for _ in range(self.size)]
         for i, drive in requests.items():
-            outgoing[self.owner[i]][i] = drive
+            for r in self._members(self.owner[i]):
+                outgoing[r][i] = drive
         incoming = outgoing if self.comm is None else self.comm.alltoall(outgoing)
         mine = {}
         for source in incoming:
@@ -84,7 +117,7 @@ class Farm:
         costs = {}
         for i in sorted(mine):
             if i not in self.cells:
-                self.cells[i] = self.make_cell(i, float(mine[i][1]))
+                self.cells[i] = self._new_cell(i, float(mine[i][1]))
                 costs[i] = float(getattr(self.cells[i], "cost", 1.0))
         self._made(new, costs)
         done = {}
@@ -93,7 +126,8 @@ class Farm:
             self._run(i, np.asarray(increment, dtype=float), float(p))
             if i in self.answers:
                 done[i] = self.answers[i]
-        back = [{i: done[i] for i in source if i in done} for source in incoming]  # to who asked
+        leader = self.rank % self.ranks_per_cell == 0  # a group answers once
+        back = [{i: done[i] for i in source if i in done and leader} for source in incoming]  # to who asked
         replies = back if self.comm is None else self.comm.alltoall(back)
         result = {}
         for reply in replies:
@@ -128,3 +162,76 @@ class Farm:
                              "info": answers[-1].info})
         log.warning("grain cell of element %d: no equilibrium in %d parts of its increment (%s); "
                     "it keeps its last mu, beta", i, 2 ** self.max_halvings, answers[-1].info)
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, directory: str | os.PathLike, step: int, extra: dict | None = None) -> Path:
+        """Write every cell's accepted state and the farm's own (placement, costs, last answers,
+        ``extra``) to ``directory/step_<step>/`` (collective), then name it in
+        ``directory/latest.json`` and remove the step directories before it: a run interrupted
+        while writing keeps the previous complete set. Each cell is written by its ``save(path)``
+        (``cell_<id>.npz``). Returns the step directory."""
+        directory = Path(directory)
+        name = f"step_{int(step):06d}"
+        where = directory / name
+        if self.rank == 0:
+            where.mkdir(parents=True, exist_ok=True)
+        self._barrier()
+        for i in sorted(self.cells):
+            self.cells[i].save(where / f"cell_{i:06d}.npz")
+        answers = dict(self.answers)
+        if self.comm is not None:
+            answers = {k: v for d in self.comm.allgather(answers) for k, v in d.items()}
+        self._barrier()  # every cell written before the set is named
+        if self.rank == 0:
+            state = {"groups": self.groups, "ranks_per_cell": self.ranks_per_cell,
+                     "owner": {str(k): v for k, v in self.owner.items()},
+                     "costs": {str(k): v for k, v in self.costs.items()},
+                     "load": self.load.tolist(),
+                     "answers": {str(k): list(v) for k, v in answers.items()}, "extra": extra or {}}
+            atomic_write(where / "farm.json", lambda fh: fh.write(json.dumps(state, indent=1)), text=True)
+            atomic_write(directory / "latest.json",
+                         lambda fh: fh.write(json.dumps({"step": int(step), "directory": name})), text=True)
+            for old in directory.glob("step_*"):
+                if old.name != name and old.is_dir():
+                    shutil.rmtree(old, ignore_errors=True)
+        self._barrier()
+        return where
+
+    def restore(self, directory: str | os.PathLike, load_cell: Callable[..., GrainCell]) -> dict:
+        """Take the cells and the farm's state from the last complete set in ``directory``
+        (written by :meth:`save`; collective). ``load_cell(path)`` (or ``load_cell(path,
+        comm=cell_comm)`` with ``ranks_per_cell`` > 1) reads one cell. On as many groups as the
+        run that wrote it, every cell goes back to its group; otherwise the cells are placed
+        again by cost, in id order. Returns ``(step, extra)`` of the set as a dict."""
+        directory = Path(directory)
+        state = None
+        if self.rank == 0:
+            latest = json.loads((directory / "latest.json").read_text())
+            where = directory / latest["directory"]
+            state = {"latest": latest, "where": str(where),
+                     "farm": json.loads((where / "farm.json").read_text())}
+        state = state if self.comm is None else self.comm.bcast(state, root=0)
+        farm = state["farm"]
+        where = Path(state["where"])
+        self.costs = {int(k): float(v) for k, v in farm["costs"].items()}
+        if farm["groups"] == self.groups:
+            self.owner = {int(k): int(v) for k, v in farm["owner"].items()}
+            self.load = np.array(farm["load"], dtype=float)
+        else:
+            self.owner, self.load = {}, np.zeros(self.groups)
+            for i in sorted(self.costs):
+                g = int(np.argmin(self.load))
+                self.owner[i] = g
+                self.load[g] += self.costs[i]
+        self.cells = {}
+        for i in sorted(self.owner):
+            if self.owner[i] == self.group:
+                path = where / f"cell_{i:06d}.npz"
+                self.cells[i] = load_cell(path) if self.cell_comm is None else load_cell(path, comm=self.cell_comm)
+        answers = {int(k): (float(v[0]), float(v[1])) for k, v in farm["answers"].items()}
+        self.answers = {i: a for i, a in answers.items() if i in self.cells}
+        return {"step": int(state["latest"]["step"]), "extra": farm["extra"]}
+
+    def _barrier(self) -> None:
+        if self.comm is not None:
+            self.comm.Barrier()

@@ -1,0 +1,95 @@
+"""Checkpoints of the live provider's cells: every accepted step writes the cells' accepted
+states and the farm's; a field restored from them and driven by the same queries answers what
+the uninterrupted field answers, bit for bit (built-in cells, serially and on 2 ranks; LAMMPS
+cells serially, see docs/semi-concurrent.md for what is reproduced)."""
+
+import json
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from granular_ms import tensors
+from granular_ms.providers.base import PointQuery
+from granular_ms.providers.constant import ConstantField
+from granular_ms.providers.live_cells import LiveCellField
+from granular_ms.semiconcurrent.dem_cell import DemGrainCell
+from granular_ms.semiconcurrent.lammps_cell import lammps_available
+
+COMM = MPI.COMM_WORLD
+P = -100e3
+BOUNDS = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 2.0]])
+CENTRES = np.array([[0.5, 0.5, 0.5], [0.5, 0.5, 1.5]])  # two elements, two points each
+STEPS = 4
+
+
+def query(k: int) -> PointQuery:
+    """This rank's points at the start of step ``k`` (1, 2, ...): each element strained by
+    axisymmetric compression, ε_s = 2e-3 per step, a little more in the upper one."""
+    mine = np.arange(len(CENTRES))[COMM.rank::COMM.size]
+    centres = np.repeat(CENTRES[mine], 2, axis=0)
+    rate = np.repeat(1.0 + 0.25 * mine, 2)
+    step = tensors.to_mandel(np.diag([0.5, 0.5, -1.0]) * 2e-3)
+    inc = (rate[:, None] * step[None, :]) if k > 1 else np.zeros((len(centres), 6))
+    strain = (k - 1) * rate[:, None] * step[None, :]
+    stress = np.tile(tensors.to_mandel(np.eye(3) * P), (len(centres), 1))
+    gamma = (k - 1) * 2e-3 * rate
+    return PointQuery(centres.copy(), centres.copy(), gamma, float(gamma.mean()) if len(gamma) else 0.0, k,
+                      BOUNDS, strain, inc, stress)
+
+
+def make_builtin(i, p):
+    return DemGrainCell.prepared(i, p, particles=60, seed=5)
+
+
+def field(make, load, checkpoint=None):
+    f = LiveCellField(make, ConstantField(0.9, 0.1), checkpoint=checkpoint, load_cell=load)
+    f.comm = COMM
+    return f
+
+
+def steps(f, first, last):
+    out = []
+    for k in range(first, last + 1):
+        out.append(tuple(np.array(a) for a in f(query(k))))
+        f.commit()
+    return out
+
+
+def check_restart(make, load, directory):
+    whole = steps(field(make, load), 1, STEPS)
+    first = field(make, load, checkpoint=directory)
+    steps(first, 1, 2)
+    latest = json.loads((directory / "latest.json").read_text())
+    assert latest == {"step": 2, "directory": "step_000002"}
+    assert sorted(p.name for p in directory.iterdir()) == ["latest.json", "step_000002"]  # the older set is gone
+    restored = field(make, load)
+    restored.restore(directory)
+    again = steps(restored, 3, STEPS)
+    for (mu_a, beta_a), (mu_b, beta_b) in zip(whole[2:], again):
+        assert np.array_equal(mu_a, mu_b) and np.array_equal(beta_a, beta_b)  # bit for bit
+    assert restored.commits == STEPS
+    assert not np.array_equal(whole[-1][0], np.full_like(whole[-1][0], 0.9))  # the cells answered
+    return whole
+
+
+@pytest.mark.mpi
+def test_builtin_cells_restarted_from_the_checkpoint_go_on_bit_for_bit(shared_tmp):
+    whole = check_restart(make_builtin, DemGrainCell.load, shared_tmp / "cells")
+    mu = whole[-1][0]
+    assert np.all((mu > 0.3) & (mu < 1.5))
+
+
+AVAILABLE, WHY = lammps_available()
+
+
+@pytest.mark.skipif(not AVAILABLE, reason=WHY)
+def test_lammps_cells_restarted_from_the_checkpoint_go_on_bit_for_bit(tmp_path):
+    if COMM.size > 1:
+        pytest.skip("serial: the cells live on COMM_SELF of rank 0 only in this test")
+    from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
+
+    def make(i, p):
+        return LammpsCell(LammpsCellSettings(n_particles=60, mean_stress=p), seed=10 + i)
+
+    check_restart(make, LammpsCell.load, tmp_path / "cells")
