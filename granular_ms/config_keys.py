@@ -171,6 +171,11 @@ PROVIDERS = {
         Key("seed", Integer(ge=0, le=2**32 - 1), 0, "seed of the packings (each cell's is (seed, element id))"),
         Key("max_halvings", Integer(ge=0, le=10), 3,
             "how often a cell without equilibrium is driven again in halves before it keeps its last μ, β"),
+        Key("ranks_per_cell", Integer(ge=1, le=4096), 1,
+            "engine = lammps: MPI ranks that run each cell together (the run's rank count must be a multiple)"),
+        Key("checkpoint", Text(what="directory"), None,
+            "where the cells' accepted states are written at every accepted step (relative: in the run's "
+            "output directory)", optional=True),
     ],
     "dic": [
         PROVIDER_NAME,

@@ -62,6 +62,9 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     t0 = time.perf_counter()
     if field is None:
         field = _from_table(config, "provider", lambda: providers.from_config(config.provider))
+    checkpoint = getattr(field, "checkpoint", None)  # the live provider's cells: in the output directory
+    if checkpoint is not None and out is not None and not Path(checkpoint).is_absolute():
+        field.checkpoint = out / checkpoint
     tagged = mesh if mesh is not None else _from_table(config, "mesh", lambda: meshes.from_config(comm, config.mesh))
     solver = TriaxialSolver(tagged, config.material, config.loading, field, config.solver)
     try:

@@ -67,14 +67,19 @@ def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVFi
 
 def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=None, region_max=None,
           threshold=None, particles: int = 300, d50: float = 1e-3, seed: int = 0,
-          max_halvings: int = 3) -> PIVField:
+          max_halvings: int = 3, ranks_per_cell: int = 1, checkpoint=None) -> PIVField:
     from granular_ms.providers.live_cells import LiveCellField
     from granular_ms.semiconcurrent.hot import HotElements
 
     if engine not in ("builtin", "lammps"):
         raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin' or 'lammps'")
+    if isinstance(ranks_per_cell, bool) or int(ranks_per_cell) != ranks_per_cell or ranks_per_cell < 1:
+        raise ValueError(f"provider 'live': ranks_per_cell = {ranks_per_cell!r}; expected an integer >= 1")
+    if ranks_per_cell > 1 and engine != "lammps":
+        raise ValueError(f"provider 'live': ranks_per_cell = {ranks_per_cell} needs engine = 'lammps' "
+                         "(a built-in cell runs on one rank)")
 
-    def make_cell(element_id: int, mean_stress: float):
+    def make_cell(element_id: int, mean_stress: float, comm=None):
         if engine == "lammps":
             import numpy as np
 
@@ -83,15 +88,27 @@ def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=
             settings = LammpsCellSettings(n_particles=int(particles), mean_stress=mean_stress, d50=float(d50))
             # one seed per (seed, element): the same cell on any rank count
             cell_seed = int(np.random.SeedSequence([int(seed), element_id]).generate_state(1)[0])
-            return LammpsCell(settings, seed=cell_seed)
+            return LammpsCell(settings, seed=cell_seed, comm=comm)
         from granular_ms.semiconcurrent.dem_cell import DemGrainCell
 
         return DemGrainCell.prepared(element_id, mean_stress, particles=int(particles), d50=float(d50),
                                      seed=int(seed))
 
+    if engine == "lammps":
+        def load_cell(path, comm=None):
+            from granular_ms.semiconcurrent.lammps_cell import LammpsCell
+
+            return LammpsCell.load(path, comm=comm)
+    else:
+        def load_cell(path):
+            from granular_ms.semiconcurrent.dem_cell import DemGrainCell
+
+            return DemGrainCell.load(path)
+
     region = None if region_min is None else [region_min, region_max]
     return LiveCellField(make_cell, from_config(fallback), HotElements(hot, region, threshold),
-                         max_halvings=int(max_halvings))
+                         max_halvings=int(max_halvings), checkpoint=checkpoint, load_cell=load_cell,
+                         ranks_per_cell=int(ranks_per_cell))
 
 
 register("constant", _constant)

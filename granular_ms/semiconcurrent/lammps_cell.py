@@ -213,6 +213,22 @@ def _rename_history(path: str, old: int, new: int) -> None:
         fh.write(data.replace(packed(old), packed(new)))
 
 
+def _advance_pair_count(n: int) -> None:
+    """Make this process's next ``n`` pair styles (LAMMPS numbers them per process, whichever
+    instance makes them) in a LAMMPS instance of its own, so that the next one gets a number
+    ``n`` higher."""
+    if n <= 0:
+        return
+    from lammps import lammps
+    from mpi4py import MPI
+
+    lmp = lammps(comm=MPI.COMM_SELF, cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    try:
+        lmp.commands_list(["pair_style zero 1.0", "pair_style none"] * int(n))
+    finally:
+        lmp.close()
+
+
 def _f(x: float) -> str:
     """A float as LAMMPS reads it back bit for bit (numpy's own repr is not a number)."""
     return repr(float(x))
@@ -753,6 +769,12 @@ class LammpsCell:
         will get, and the file is read again."""
         self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
         upcoming = self._history_instance() + 1
+        if self.comm.size > 1:  # the counter is per process: the ranks may have made other cells
+            from mpi4py import MPI
+
+            target = self.comm.allreduce(upcoming, op=MPI.MAX)
+            _advance_pair_count(target - upcoming)
+            upcoming = target
         if self.comm.rank == 0:
             _rename_history(self._restart, self._accepted["history"], upcoming)
         self.comm.Barrier()
