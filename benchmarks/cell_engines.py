@@ -11,9 +11,10 @@ p = −100 kPa, then at rest without tangential springs); LAMMPS gets that packi
 then driven by axisymmetric compression increments of ε_s = ``--es`` up to ``--total`` at
 servo-held p, each accepted. ``--local-damping`` is the built-in engine's Cundall damping while
 shearing (LAMMPS has none). Prints μ and β of both per increment, and the differences
-(:func:`~granular_ms.semiconcurrent.crosscheck.compare`), for each seed and for the mean over
-the seeds; writes ``cell_engines.json`` in ``--out`` (if given). ``--combine`` reads such files
-(seeds run in separate processes) and prints and writes the mean over all their seeds.
+(:func:`~granular_ms.semiconcurrent.crosscheck.compare`), also of the moving means over 3
+increments, for each seed and for the mean over the seeds; writes ``cell_engines.json`` in
+``--out`` (if given). ``--combine`` reads such files (seeds run in separate processes) and
+prints and writes the mean over all their seeds.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSetting
 
 P = -100e3
 D50 = 1e-3
+WINDOW = 3  #: increments of the moving means
 
 
 def mean_record(records: list[list[dict]]) -> list[dict]:
@@ -57,7 +59,11 @@ def table(rows_b, rows_l) -> dict:
           f"at ε_s = {diff['peak_eps_s'][0]:.3f}, {diff['peak_eps_s'][1]:.3f}")
     print(f"β past the peak (ε_s ≥ {diff['post_peak_from_eps_s']:.3f}): largest difference "
           f"{diff['beta_abs_max_post_peak']:.3f}")
-    return diff
+    smooth = compare(rows_b, rows_l, window=WINDOW)
+    print(f"moving means over {WINDOW} increments: μ largest relative difference {smooth['mu_rel_max']:.2%} "
+          f"(at ε_s = {smooth['mu_rel_max_at']:.3f}), mean {smooth['mu_rel_mean']:.2%}; β past the peak "
+          f"(ε_s ≥ {smooth['post_peak_from_eps_s']:.3f}) largest difference {smooth['beta_abs_max_post_peak']:.3f}")
+    return {**diff, "smoothed": {"window": WINDOW, **smooth}}
 
 
 def combine(paths: list[Path], out: Path | None) -> dict:

@@ -69,12 +69,20 @@ def drive_path(cell, mean_stress: float, increment: float, total: float,
     return rows
 
 
-def compare(a: list[dict], b: list[dict]) -> dict:
+def smoothed(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving mean over ``window`` (odd) entries, shortened at the ends."""
+    values = np.asarray(values, dtype=float)
+    half = int(window) // 2
+    return np.array([values[max(0, k - half):k + half + 1].mean() for k in range(len(values))])
+
+
+def compare(a: list[dict], b: list[dict], window: int = 1) -> dict:
     """μ's and β's differences between two records of the same path (see the module docstring):
     ``mu_rel_max`` over the whole path, ``beta_abs_max_post_peak`` from the increment after the
-    peak of μ (the later of the two peaks) on, and the peaks themselves."""
-    mu_a, mu_b = np.array([r["mu"] for r in a]), np.array([r["mu"] for r in b])
-    be_a, be_b = np.array([r["beta"] for r in a]), np.array([r["beta"] for r in b])
+    peak of μ (the later of the two peaks) on, and the peaks themselves; with ``window`` > 1,
+    of the centred moving means of μ and β over that many increments."""
+    mu_a, mu_b = (smoothed([r["mu"] for r in x], window) for x in (a, b))
+    be_a, be_b = (smoothed([r["beta"] for r in x], window) for x in (a, b))
     eps = np.array([r["eps_s"] for r in a])
     rel = np.abs(mu_b - mu_a) / np.abs(mu_a)
     peak = int(max(np.argmax(mu_a), np.argmax(mu_b)))
@@ -87,4 +95,4 @@ def compare(a: list[dict], b: list[dict]) -> dict:
             "post_peak_from_eps_s": float(eps[min(peak + 1, len(eps) - 1)])}
 
 
-__all__ = ["TRIAXIAL", "compare", "drive_path", "prepared_packing"]
+__all__ = ["TRIAXIAL", "compare", "drive_path", "prepared_packing", "smoothed"]
