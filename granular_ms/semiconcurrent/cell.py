@@ -7,6 +7,8 @@ keeps one accepted state: :meth:`GrainCell.advance` goes on from the current sta
 :meth:`GrainCell.accept` makes the current state the accepted one, and :meth:`GrainCell.revert`
 goes back to it (a cell that did not reach equilibrium is reverted and driven again in smaller
 increments). A cell's answers depend only on its own seed and drive, never on which rank runs it.
+A cell that can be checkpointed also has ``save(path)``, which writes its accepted state
+(:meth:`~granular_ms.semiconcurrent.farm.Farm.save`).
 """
 
 from __future__ import annotations
