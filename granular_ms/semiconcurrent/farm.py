@@ -5,7 +5,11 @@ otherwise idle the others. A new cell goes to the rank with the least declared c
 (:attr:`~granular_ms.semiconcurrent.cell.GrainCell.cost`) so far, new cells taken in id order,
 so every rank computes the same placement. The drive of each hot element travels from the
 rank holding the element to the cell's rank and its μ, β back, by element id. A cell depends
-only on its own seed and drive, so the answers do not depend on the number of ranks.
+only on its own seed and drive, so the answers do not depend on the number of ranks. With
+``ranks_per_cell`` > 1, "rank" reads "group of ranks" (:class:`Farm`).
+
+The cells' accepted states and the farm's own can be written per accepted step and read back
+(:meth:`Farm.save`, :meth:`Farm.restore`).
 
 A cell that does not reach equilibrium is reverted and driven again in 2, 4, ... equal parts
 (up to ``max_halvings`` times); if it still fails it keeps its last μ, β, and the failure is
@@ -79,7 +83,7 @@ class Farm:
 
     # ------------------------------------------------------------------ placement
     def _place(self, wanted: set[int]) -> list[int]:
-        """Give every id not placed yet a rank (the same on every rank); returns them."""
+        """Give every id not placed yet a group (the same on every rank); returns them."""
         ids = sorted(wanted if self.comm is None else set().union(*self.comm.allgather(wanted)))
         new = [i for i in ids if i not in self.owner]
         for i in new:  # cost 1 each until the cells declare theirs (_made)
