@@ -93,3 +93,45 @@ def test_lammps_cells_restarted_from_the_checkpoint_go_on_bit_for_bit(tmp_path):
         return LammpsCell(LammpsCellSettings(n_particles=60, mean_stress=p), seed=10 + i)
 
     check_restart(make, LammpsCell.load, tmp_path / "cells")
+
+
+RUN = """\
+[mesh]
+kind = "box"
+lengths = [0.01, 0.01, 0.01]
+cells = [1, 1, 1]
+[material]
+shear_modulus = 2.6e6
+poisson = 0.3
+[loading]
+confining = 100e3
+axial_strain = 0.01
+steps = 3
+[provider]
+name = "live"
+particles = 60
+checkpoint = "cells"
+[provider.fallback]
+name = "constant"
+mu = 0.9
+beta = 0.1
+[output]
+xdmf = false
+"""
+
+
+def test_a_run_checkpoints_its_cells_in_its_output_directory(tmp_path):
+    """``checkpoint = "cells"``: the set of the last accepted step in OUT/cells."""
+    if COMM.size > 1:
+        pytest.skip("serial (the command runs in its own process)")
+    from cli_cases import assert_success, run_cli
+
+    (tmp_path / "live.toml").write_text(RUN)
+    assert_success(run_cli(["triaxial", "live.toml", "--out", "run"], cwd=tmp_path))
+    cells = tmp_path / "run" / "cells"
+    assert json.loads((cells / "latest.json").read_text()) == {"step": 3, "directory": "step_000003"}
+    farm = json.loads((cells / "step_000003" / "farm.json").read_text())
+    assert farm["owner"] == {"0": 0} and farm["extra"]["commits"] == 3
+    cell = DemGrainCell.load(cells / "step_000003" / "cell_000000.npz")
+    assert cell.accepted_increments == 2  # driven at the queries of steps 2 and 3
+    assert cell.cell.n == 60
