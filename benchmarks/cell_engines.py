@@ -1,7 +1,7 @@
 """The built-in and the LAMMPS grain cell on the same packing and the same strain path.
 
     python benchmarks/cell_engines.py [--n 300] [--seeds 1 2] [--es 0.01] [--total 0.15]
-                                      [--local-damping 0.0] [--out DIR]
+                                      [--local-damping 0.0] [--lammps-damping pair] [--out DIR]
     python benchmarks/cell_engines.py --combine DIR1/cell_engines.json DIR2/cell_engines.json ...
 
 The built-in engine prepares the packing (``--n`` spheres of the triaxial's uniform diameters,
@@ -10,7 +10,10 @@ p = −100 kPa, then at rest without tangential springs); LAMMPS gets that packi
 (:meth:`~granular_ms.semiconcurrent.lammps_cell.LammpsCell.from_periodic_cell`). Both cells are
 then driven by axisymmetric compression increments of ε_s = ``--es`` up to ``--total`` at
 servo-held p, each accepted. ``--local-damping`` is the built-in engine's Cundall damping while
-shearing (LAMMPS has none). Prints μ and β of both per increment, and the differences
+shearing (LAMMPS has none). ``--lammps-damping``: ``pair`` (``pair_style granular``, every pair
+damped at the contact law's ζ, as the built-in engine) or ``reference`` (``gran/hooke/history``,
+exact for two spheres of d50 only; see ``LammpsCellSettings.pair_damping``). Prints μ and β of
+both per increment, and the differences
 (:func:`~granular_ms.semiconcurrent.crosscheck.compare`), also of the moving means over 3
 increments, for each seed and for the mean over the seeds; writes ``cell_engines.json`` in
 ``--out`` (if given). ``--combine`` reads such files (seeds run in separate processes) and
@@ -84,6 +87,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--es", type=float, default=0.01)
     ap.add_argument("--total", type=float, default=0.15)
     ap.add_argument("--local-damping", type=float, default=0.0)
+    ap.add_argument("--lammps-damping", choices=("pair", "reference"), default="pair")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--combine", type=Path, nargs="+")
     args = ap.parse_args(argv)
@@ -107,7 +111,8 @@ def one_seed(args, seed: int) -> dict:
     t_pack = time.perf_counter() - t0
     print(f"{args.n} spheres, seed {seed}: packed in {t_pack:.1f} s, φ = {packing.solid_fraction():.4f}, "
           f"z = {packing.coordination_number():.2f}, dt = {packing.dt:.4g} s")
-    lammps = LammpsCell.from_periodic_cell(packing, LammpsCellSettings(mean_stress=P, d50=D50))
+    lammps = LammpsCell.from_periodic_cell(packing, LammpsCellSettings(mean_stress=P, d50=D50,
+                                                                       pair_damping=args.lammps_damping))
     builtin = DemGrainCell(packing.copy(), CellSettings(d50=D50, local_damping=args.local_damping))
     t1 = time.perf_counter()
     rows_b = drive_path(builtin, P, args.es, args.total)
@@ -119,7 +124,8 @@ def one_seed(args, seed: int) -> dict:
     diff = table(rows_b, rows_l)
     print(f"wall: built-in {t_b:.1f} s, LAMMPS {t_l:.1f} s")
     return {"n": args.n, "seed": seed, "es": args.es, "total": args.total,
-            "local_damping": args.local_damping, "dt": packing.dt, "pack_s": t_pack,
+            "local_damping": args.local_damping, "lammps_damping": args.lammps_damping, "dt": packing.dt,
+            "pack_s": t_pack,
             "builtin_s": t_b, "lammps_s": t_l, "builtin": rows_b, "lammps": rows_l, "difference": diff}
 
 

@@ -141,6 +141,10 @@ class LammpsCellSettings:
     max_relax_steps: int = 20000
     max_generation_steps: int = 200000
     skin: float = 0.2  #: neighbour skin, fraction of d50
+    #: "reference": ``gran/hooke/history``, the dashpots per unit effective mass, exact for two
+    #: spheres of d50; "pair": ``pair_style granular`` (hooke, linear_history, damping tsuji),
+    #: every pair damped at the contact law's fraction of critical, as the built-in engine
+    pair_damping: str = "reference"
 
     def __post_init__(self):
         RadiusDistribution(self.distribution, self.d50, self.spread)  # validates
@@ -164,6 +168,9 @@ class LammpsCellSettings:
         if not self.agitation_limit > 0:
             raise ValueError("LammpsCellSettings.agitation_limit must be > 0 (inf: not checked), "
                              f"found {self.agitation_limit!r}")
+        if self.pair_damping not in ("reference", "pair"):
+            raise ValueError("LammpsCellSettings.pair_damping must be 'reference' or 'pair', "
+                             f"found {self.pair_damping!r}")
         if not self.generation_friction >= 0 or not self.generation_drag >= 0:
             raise ValueError("LammpsCellSettings.generation_friction and generation_drag must be >= 0")
         for name in ("block_steps", "max_relax_steps", "max_generation_steps"):
@@ -227,6 +234,29 @@ def _advance_pair_count(n: int) -> None:
         lmp.commands_list(["pair_style zero 1.0", "pair_style none"] * int(n))
     finally:
         lmp.close()
+
+
+def _tsuji_alpha(e: float) -> float:
+    """LAMMPS's ``damping tsuji`` coefficient α of the restitution ``e`` (its polynomial)."""
+    return (1.2728 - 4.2783 * e + 11.087 * e**2 - 22.348 * e**3 + 27.467 * e**4 - 18.022 * e**5
+            + 4.8218 * e**6)
+
+
+def tsuji_restitution(alpha: float) -> float:
+    """The restitution ``e`` in [0, 1] for which LAMMPS's ``damping tsuji`` gives the dashpot
+    ``α sqrt(m* k_n)`` (bisection to the last bit; α decreases with e over [0, 1])."""
+    lo, hi = 0.0, 1.0
+    if not _tsuji_alpha(hi) <= alpha <= _tsuji_alpha(lo):
+        raise ValueError(f"damping tsuji: α = {alpha!r} is outside [{_tsuji_alpha(hi):.4g}, {_tsuji_alpha(lo):.4g}]")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if _tsuji_alpha(mid) > alpha:
+            lo = mid
+        else:
+            hi = mid
+    return lo if abs(_tsuji_alpha(lo) - alpha) <= abs(_tsuji_alpha(hi) - alpha) else hi
 
 
 def _f(x: float) -> str:
@@ -430,14 +460,12 @@ class LammpsCell:
 
     def _define(self, friction: float, drag: float = 0.0) -> None:
         """What a restart file does not hold: the pair style's settings are re-issued too."""
-        c, s = self.contact, self.settings
+        s = self.settings
         cmds = [
             "comm_modify vel yes",
             f"neighbor {_f(s.skin * s.d50)} bin",
             "neigh_modify delay 0 every 1 check yes",
-            f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} "
-            f"{_f(friction)} 1",
-            "pair_coeff * *",
+            *self._pair_commands(friction),
             f"timestep {_f(self.dt)}",
             "fix integrate all nve/sphere",
             "compute stress all pressure NULL virial",
@@ -451,6 +479,22 @@ class LammpsCell:
         if drag > 0:
             cmds.append(f"fix drag all viscous {_f(drag)}")
         self.lmp.commands_list(cmds)
+
+    def _pair_commands(self, friction: float) -> list[str]:
+        """The pair style of the contact law with particle friction ``friction`` (see
+        ``LammpsCellSettings.pair_damping``)."""
+        c = self.contact
+        if self.settings.pair_damping == "reference":
+            return [f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} "
+                    f"{_f(friction)} 1", "pair_coeff * *"]
+        # tsuji: η_n = α sqrt(m* k_n), α from the restitution e given; the built-in law has α = 2 ζ_n,
+        # and η_t = x η_n with x = ζ_t sqrt(k_t) / (ζ_n sqrt(k_n))
+        if not c.zeta_n > 0:
+            raise ValueError("LammpsCellSettings.pair_damping = 'pair' needs a contact law with zeta_n > 0")
+        x = c.zeta_t * math.sqrt(c.kt) / (c.zeta_n * math.sqrt(c.kn))
+        return ["pair_style granular",
+                f"pair_coeff * * hooke {_f(c.kn)} {_f(tsuji_restitution(2.0 * c.zeta_n))} "
+                f"tangential linear_history {_f(c.kt)} {_f(x)} {_f(friction)} damping tsuji"]
 
     @staticmethod
     def _cleanup(lmp, workdir, root):
@@ -645,8 +689,7 @@ class LammpsCell:
         target = s.mean_stress
         m50 = s.density * np.pi / 6 * s.d50**3
         drag = s.generation_drag * 2 * math.sqrt(self.contact.kn * m50)
-        self.lmp.command(f"pair_style gran/hooke/history {_f(self.contact.kn)} {_f(self.contact.kt)} "
-                         f"{_f(self.gamma_n)} {_f(self.gamma_t)} {_f(s.generation_friction)} 1")
+        self.lmp.commands_list(self._pair_commands(s.generation_friction))
         if drag > 0:
             self.lmp.command(f"fix drag all viscous {_f(drag)}")
         servos = [self._make_servo(target, drive=False) for _ in range(6)]
@@ -654,8 +697,7 @@ class LammpsCell:
                                        what="reach the target stress")
         if drag > 0:
             self.lmp.command("unfix drag")
-        self.lmp.command(f"pair_style gran/hooke/history {_f(self.contact.kn)} {_f(self.contact.kt)} "
-                         f"{_f(self.gamma_n)} {_f(self.gamma_t)} {_f(self.contact.mu)} 1")
+        self.lmp.commands_list(self._pair_commands(self.contact.mu))
         servos = [self._make_servo(target, drive=True) for _ in range(6)]
         held = self._stress_hold(servos, target, s.unbalanced_limit, remap="v", what="settle")
         self._rate_settle(target)
@@ -752,9 +794,12 @@ class LammpsCell:
                 "center": self.center.copy(),
                 "servo": self.servo.state(), "servo_limit": self.servo.limit, "total_steps": self.total_steps}
 
-    def _history_instance(self) -> int:
+    def _history_instance(self) -> int | None:
         """The number in the ID of the pair style's contact-history fix (``NEIGH_HISTORY_HH<n>``,
-        ``NEIGH_HISTORY_HH_DUMMY<n>`` before the first run)."""
+        ``NEIGH_HISTORY_HH_DUMMY<n>`` before the first run); None for ``pair_style granular``,
+        whose history fix has one fixed ID."""
+        if self.settings.pair_damping == "pair":
+            return None
         found = [m for i in self.lmp.available_ids("fix") if (m := _HISTORY_ID.match(i))]
         if len(found) != 1:
             raise RuntimeError(f"LAMMPS cell: expected one contact-history fix, found {[m.group(0) for m in found]}")
@@ -768,6 +813,9 @@ class LammpsCell:
         number its pair style gets, the ID in the file is changed to the number the next one
         will get, and the file is read again."""
         self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
+        if self.settings.pair_damping == "pair":  # NEIGH_HISTORY_GRANULAR: one ID, nothing to rename
+            self._settle_restored()
+            return
         upcoming = self._history_instance() + 1
         if self.comm.size > 1:  # the counter is per process: the ranks may have made other cells
             from mpi4py import MPI
@@ -782,6 +830,10 @@ class LammpsCell:
         self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
         if self._history_instance() != upcoming:
             raise RuntimeError("LAMMPS cell: the contact history of the restart file was not matched")
+        self._settle_restored()
+
+    def _settle_restored(self) -> None:
+        """The rest of :meth:`_restore`: the settings a restart file does not hold, the cell's own state."""
         self._define(friction=self.contact.mu)
         st = self._accepted
         self.rotation, self._rate, self._lo_rate = st["rotation"].copy(), st["rate"].copy(), st["lo_rate"].copy()
@@ -865,7 +917,8 @@ class LammpsCell:
         self._accepted = {"rotation": np.array(own["rotation"]), "rate": np.array(own["rate"]),
                           "lo_rate": np.array(own["lo_rate"]), "center": np.array(own["center"]),
                           "servo": dict(own["servo"]), "servo_limit": float(own["servo_limit"]),
-                          "total_steps": int(own["total_steps"]), "history": int(own["history"])}
+                          "total_steps": int(own["total_steps"]),
+                          "history": None if own["history"] is None else int(own["history"])}
         self._restore()
 
     def accept(self) -> None:
