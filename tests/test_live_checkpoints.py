@@ -135,3 +135,24 @@ def test_a_run_checkpoints_its_cells_in_its_output_directory(tmp_path):
     cell = DemGrainCell.load(cells / "step_000003" / "cell_000000.npz")
     assert cell.accepted_increments == 2  # driven at the queries of steps 2 and 3
     assert cell.cell.n == 60
+
+
+@pytest.mark.mpi
+def test_a_farm_restored_on_another_rank_count_places_the_cells_again(shared_tmp):
+    """Written by a farm on every rank, read by a farm of one process on each rank: every
+    cell is placed again (on the only group) and answers what it answers uninterrupted."""
+    from granular_ms.semiconcurrent.farm import Farm
+
+    step = tensors.to_mandel(np.diag([0.5, 0.5, -1.0]) * 2e-3)
+    ids = [3, 8]
+    whole = Farm(make_builtin, COMM)
+    mine = {i: (step, P) for i in ids[COMM.rank::COMM.size]}
+    whole.drive(mine)
+    whole.save(shared_tmp / "farm", 1)
+    expected = whole.drive(mine)
+    again = Farm(make_builtin)  # one process: its own placement
+    got = again.restore(shared_tmp / "farm", DemGrainCell.load)
+    assert got == {"step": 1, "extra": {}}
+    assert sorted(again.cells) == ids and again.owner == {3: 0, 8: 0}
+    answers = again.drive({i: (step, P) for i in ids})
+    assert {i: answers[i] for i in mine} == expected  # bit for bit
