@@ -141,6 +141,10 @@ class LammpsCellSettings:
     max_relax_steps: int = 20000
     max_generation_steps: int = 200000
     skin: float = 0.2  #: neighbour skin, fraction of d50
+    #: "reference": ``gran/hooke/history``, the dashpots per unit effective mass, exact for two
+    #: spheres of d50; "pair": ``pair_style granular`` (hooke, linear_history, damping tsuji),
+    #: every pair damped at the contact law's fraction of critical, as the built-in engine
+    pair_damping: str = "reference"
 
     def __post_init__(self):
         RadiusDistribution(self.distribution, self.d50, self.spread)  # validates
@@ -164,6 +168,9 @@ class LammpsCellSettings:
         if not self.agitation_limit > 0:
             raise ValueError("LammpsCellSettings.agitation_limit must be > 0 (inf: not checked), "
                              f"found {self.agitation_limit!r}")
+        if self.pair_damping not in ("reference", "pair"):
+            raise ValueError("LammpsCellSettings.pair_damping must be 'reference' or 'pair', "
+                             f"found {self.pair_damping!r}")
         if not self.generation_friction >= 0 or not self.generation_drag >= 0:
             raise ValueError("LammpsCellSettings.generation_friction and generation_drag must be >= 0")
         for name in ("block_steps", "max_relax_steps", "max_generation_steps"):
@@ -192,6 +199,9 @@ def lammps_available() -> tuple[bool, str]:
     return True, ""
 
 
+#: Format name of :meth:`LammpsCell.save`'s files.
+CHECKPOINT_FORMAT = "granular-ms-lammps-cell"
+
 _HISTORY_ID = re.compile(r"^NEIGH_HISTORY_HH(_DUMMY)?(\d+)$")
 
 
@@ -208,6 +218,45 @@ def _rename_history(path: str, old: int, new: int) -> None:
         raise RuntimeError(f"LAMMPS cell: {path} holds no contact history NEIGH_HISTORY_HH{old}")
     with open(path, "wb") as fh:
         fh.write(data.replace(packed(old), packed(new)))
+
+
+def _advance_pair_count(n: int) -> None:
+    """Make this process's next ``n`` pair styles (LAMMPS numbers them per process, whichever
+    instance makes them) in a LAMMPS instance of its own, so that the next one gets a number
+    ``n`` higher."""
+    if n <= 0:
+        return
+    from lammps import lammps
+    from mpi4py import MPI
+
+    lmp = lammps(comm=MPI.COMM_SELF, cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    try:
+        lmp.commands_list(["pair_style zero 1.0", "pair_style none"] * int(n))
+    finally:
+        lmp.close()
+
+
+def _tsuji_alpha(e: float) -> float:
+    """LAMMPS's ``damping tsuji`` coefficient α of the restitution ``e`` (its polynomial)."""
+    return (1.2728 - 4.2783 * e + 11.087 * e**2 - 22.348 * e**3 + 27.467 * e**4 - 18.022 * e**5
+            + 4.8218 * e**6)
+
+
+def tsuji_restitution(alpha: float) -> float:
+    """The restitution ``e`` in [0, 1] for which LAMMPS's ``damping tsuji`` gives the dashpot
+    ``α sqrt(m* k_n)`` (bisection to the last bit; α decreases with e over [0, 1])."""
+    lo, hi = 0.0, 1.0
+    if not _tsuji_alpha(hi) <= alpha <= _tsuji_alpha(lo):
+        raise ValueError(f"damping tsuji: α = {alpha!r} is outside [{_tsuji_alpha(hi):.4g}, {_tsuji_alpha(lo):.4g}]")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if _tsuji_alpha(mid) > alpha:
+            lo = mid
+        else:
+            hi = mid
+    return lo if abs(_tsuji_alpha(lo) - alpha) <= abs(_tsuji_alpha(hi) - alpha) else hi
 
 
 def _f(x: float) -> str:
@@ -279,7 +328,7 @@ class LammpsCell:
     """
 
     def __init__(self, settings: LammpsCellSettings | None = None, seed: int = 0, comm=None,
-                 _arrays: tuple | None = None):
+                 _arrays: tuple | None = None, _dt: float | None = None, _saved: dict | None = None):
         from lammps import lammps
         from mpi4py import MPI
 
@@ -295,7 +344,10 @@ class LammpsCell:
         self.lmp = lammps(comm=self.comm, cmdargs=["-screen", "none", "-log", self._log, "-nocite"])
         self._finalizer = weakref.finalize(self, LammpsCell._cleanup, self.lmp, self.workdir, self.comm.rank == 0)
 
-        if _arrays is None:
+        if _saved is not None:
+            positions, diameters, h = None, _saved["diameters"], None
+            _dt = float(_saved["meta"]["dt"])
+        elif _arrays is None:
             rng = np.random.default_rng(self.seed)
             diameters = RadiusDistribution(s.distribution, s.d50, s.spread).sample_diameters(s.n_particles, rng)
             length = (np.sum(np.pi / 6 * diameters**3) / s.initial_solid_fraction) ** (1.0 / 3.0)
@@ -306,6 +358,8 @@ class LammpsCell:
         self.diameters = np.asarray(diameters, dtype=float)
         masses = s.density * np.pi / 6 * self.diameters**3
         self.dt = s.dt_factor * critical_time_step(self.contact.kn, self.contact.kt, float(masses.min()))
+        if _dt is not None:  # given exactly (a packing of another engine)
+            self.dt = float(_dt)
         m_ref = 0.5 * s.density * np.pi / 6 * s.d50**3  # effective mass of two d50 spheres
         self.gamma_n = 2 * self.contact.zeta_n * math.sqrt(self.contact.kn / m_ref)
         self.gamma_t = 2 * self.contact.zeta_t * math.sqrt(self.contact.kt / m_ref)
@@ -316,6 +370,9 @@ class LammpsCell:
         self.bulk_modulus = 6 * 0.62 * self.contact.kn / (3 * np.pi * s.d50)
         side = (self.grain_volume / 0.62) ** (1.0 / 3.0)
         self.transit_time = side / math.sqrt(self.bulk_modulus / (0.62 * s.density))
+        if _saved is not None:
+            self._resume(_saved)
+            return
         self.center = np.asarray(h, dtype=float) @ np.full(3, 0.5)
         self._write_data(np.asarray(positions, dtype=float), np.asarray(h, dtype=float))
         self.lmp.commands_list(["units si", "atom_style sphere", "boundary p p p", "atom_modify map array",
@@ -336,7 +393,7 @@ class LammpsCell:
     # ------------------------------------------------------------------ construction helpers
     @classmethod
     def from_arrays(cls, positions, diameters, box, settings: LammpsCellSettings | None = None,
-                    comm=None) -> "LammpsCell":
+                    comm=None, dt: float | None = None) -> "LammpsCell":
         """A cell of the given grains (positions (n, 3), diameters (n,), m) in the box ``box``
         (3×3 upper triangular, columns the cell's edge vectors, lower corner at the origin);
         the grains start at rest, nothing is generated."""
@@ -354,7 +411,32 @@ class LammpsCell:
             raise ValueError("from_arrays: positions must be finite and diameters > 0")
         s = settings if settings is not None else LammpsCellSettings()
         s = s.replace(n_particles=len(positions))
-        return cls(s, seed=0, comm=comm, _arrays=(positions, diameters, box))
+        return cls(s, seed=0, comm=comm, _arrays=(positions, diameters, box), _dt=dt)
+
+    @classmethod
+    def from_periodic_cell(cls, cell, settings: LammpsCellSettings | None = None, comm=None) -> "LammpsCell":
+        """The grains of a built-in :class:`~granular_ms.dem.periodic.PeriodicCell` (positions,
+        diameters, cell matrix, contact law, density, time step) in a LAMMPS cell, at rest and
+        without tangential springs (LAMMPS takes no contact history from outside). The cell
+        matrix ``h = Q R`` (``Q`` a rotation, ``R`` upper triangular) becomes LAMMPS's box
+        ``R``, the grains are turned by ``Qᵀ``, and the cell keeps ``Qᵀ`` as its rotation, so
+        that drives and stresses stay in the built-in cell's frame. ``settings`` gives the rest
+        (its ``contact``, ``density``, ``d50`` and ``dt_factor`` are replaced by the cell's)."""
+        h = np.asarray(cell.h, dtype=float)
+        q, r = _qr_positive(h)
+        s = np.linalg.solve(r, (q.T @ cell.positions.T)).T  # fractional coordinates in R
+        s -= np.floor(s)
+        positions = s @ r.T
+        diameters = 2.0 * np.asarray(cell.radius, dtype=float)
+        m_min = float(np.min(cell.mass))
+        dt_factor = cell.dt / critical_time_step(cell.contact.kn, cell.contact.kt, m_min)
+        base = settings if settings is not None else LammpsCellSettings()
+        base = base.replace(contact=cell.contact, density=float(cell.density), dt_factor=float(dt_factor),
+                            n_particles=len(diameters))
+        out = cls.from_arrays(positions, diameters, r, base, comm=comm, dt=float(cell.dt))
+        out.rotation = q.T.copy()
+        out.accept()
+        return out
 
     def _write_data(self, positions: np.ndarray, h: np.ndarray) -> None:
         self._data = os.path.join(self.workdir, "grains.data")
@@ -378,14 +460,12 @@ class LammpsCell:
 
     def _define(self, friction: float, drag: float = 0.0) -> None:
         """What a restart file does not hold: the pair style's settings are re-issued too."""
-        c, s = self.contact, self.settings
+        s = self.settings
         cmds = [
             "comm_modify vel yes",
             f"neighbor {_f(s.skin * s.d50)} bin",
             "neigh_modify delay 0 every 1 check yes",
-            f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} "
-            f"{_f(friction)} 1",
-            "pair_coeff * *",
+            *self._pair_commands(friction),
             f"timestep {_f(self.dt)}",
             "fix integrate all nve/sphere",
             "compute stress all pressure NULL virial",
@@ -399,6 +479,22 @@ class LammpsCell:
         if drag > 0:
             cmds.append(f"fix drag all viscous {_f(drag)}")
         self.lmp.commands_list(cmds)
+
+    def _pair_commands(self, friction: float) -> list[str]:
+        """The pair style of the contact law with particle friction ``friction`` (see
+        ``LammpsCellSettings.pair_damping``)."""
+        c = self.contact
+        if self.settings.pair_damping == "reference":
+            return [f"pair_style gran/hooke/history {_f(c.kn)} {_f(c.kt)} {_f(self.gamma_n)} {_f(self.gamma_t)} "
+                    f"{_f(friction)} 1", "pair_coeff * *"]
+        # tsuji: η_n = α sqrt(m* k_n), α from the restitution e given; the built-in law has α = 2 ζ_n,
+        # and η_t = x η_n with x = ζ_t sqrt(k_t) / (ζ_n sqrt(k_n))
+        if not c.zeta_n > 0:
+            raise ValueError("LammpsCellSettings.pair_damping = 'pair' needs a contact law with zeta_n > 0")
+        x = c.zeta_t * math.sqrt(c.kt) / (c.zeta_n * math.sqrt(c.kn))
+        return ["pair_style granular",
+                f"pair_coeff * * hooke {_f(c.kn)} {_f(tsuji_restitution(2.0 * c.zeta_n))} "
+                f"tangential linear_history {_f(c.kt)} {_f(x)} {_f(friction)} damping tsuji"]
 
     @staticmethod
     def _cleanup(lmp, workdir, root):
@@ -593,8 +689,7 @@ class LammpsCell:
         target = s.mean_stress
         m50 = s.density * np.pi / 6 * s.d50**3
         drag = s.generation_drag * 2 * math.sqrt(self.contact.kn * m50)
-        self.lmp.command(f"pair_style gran/hooke/history {_f(self.contact.kn)} {_f(self.contact.kt)} "
-                         f"{_f(self.gamma_n)} {_f(self.gamma_t)} {_f(s.generation_friction)} 1")
+        self.lmp.commands_list(self._pair_commands(s.generation_friction))
         if drag > 0:
             self.lmp.command(f"fix drag all viscous {_f(drag)}")
         servos = [self._make_servo(target, drive=False) for _ in range(6)]
@@ -602,8 +697,7 @@ class LammpsCell:
                                        what="reach the target stress")
         if drag > 0:
             self.lmp.command("unfix drag")
-        self.lmp.command(f"pair_style gran/hooke/history {_f(self.contact.kn)} {_f(self.contact.kt)} "
-                         f"{_f(self.gamma_n)} {_f(self.gamma_t)} {_f(self.contact.mu)} 1")
+        self.lmp.commands_list(self._pair_commands(self.contact.mu))
         servos = [self._make_servo(target, drive=True) for _ in range(6)]
         held = self._stress_hold(servos, target, s.unbalanced_limit, remap="v", what="settle")
         self._rate_settle(target)
@@ -700,9 +794,12 @@ class LammpsCell:
                 "center": self.center.copy(),
                 "servo": self.servo.state(), "servo_limit": self.servo.limit, "total_steps": self.total_steps}
 
-    def _history_instance(self) -> int:
+    def _history_instance(self) -> int | None:
         """The number in the ID of the pair style's contact-history fix (``NEIGH_HISTORY_HH<n>``,
-        ``NEIGH_HISTORY_HH_DUMMY<n>`` before the first run)."""
+        ``NEIGH_HISTORY_HH_DUMMY<n>`` before the first run); None for ``pair_style granular``,
+        whose history fix has one fixed ID."""
+        if self.settings.pair_damping == "pair":
+            return None
         found = [m for i in self.lmp.available_ids("fix") if (m := _HISTORY_ID.match(i))]
         if len(found) != 1:
             raise RuntimeError(f"LAMMPS cell: expected one contact-history fix, found {[m.group(0) for m in found]}")
@@ -716,7 +813,16 @@ class LammpsCell:
         number its pair style gets, the ID in the file is changed to the number the next one
         will get, and the file is read again."""
         self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
+        if self.settings.pair_damping == "pair":  # NEIGH_HISTORY_GRANULAR: one ID, nothing to rename
+            self._settle_restored()
+            return
         upcoming = self._history_instance() + 1
+        if self.comm.size > 1:  # the counter is per process: the ranks may have made other cells
+            from mpi4py import MPI
+
+            target = self.comm.allreduce(upcoming, op=MPI.MAX)
+            _advance_pair_count(target - upcoming)
+            upcoming = target
         if self.comm.rank == 0:
             _rename_history(self._restart, self._accepted["history"], upcoming)
         self.comm.Barrier()
@@ -724,6 +830,10 @@ class LammpsCell:
         self.lmp.commands_list(["clear", f"read_restart {self._restart}"])
         if self._history_instance() != upcoming:
             raise RuntimeError("LAMMPS cell: the contact history of the restart file was not matched")
+        self._settle_restored()
+
+    def _settle_restored(self) -> None:
+        """The rest of :meth:`_restore`: the settings a restart file does not hold, the cell's own state."""
         self._define(friction=self.contact.mu)
         st = self._accepted
         self.rotation, self._rate, self._lo_rate = st["rotation"].copy(), st["rate"].copy(), st["lo_rate"].copy()
@@ -732,6 +842,84 @@ class LammpsCell:
         self.servo.limit = st["servo_limit"]
         self.total_steps = st["total_steps"]
         self._measure()
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: str | os.PathLike) -> str:
+        """Write the accepted state to ``path`` (one ``.npz``, format :data:`CHECKPOINT_FORMAT`,
+        written atomically; collective): the accepted LAMMPS restart file as the cell last read
+        it, the cell's own state (``Q``, servo, box rates), its settings, grains and time step.
+        :meth:`load` goes on from it as this cell goes on after its last accept."""
+        import json
+
+        from granular_ms.atomic import atomic_write
+        from granular_ms.npzformat import save_npz
+
+        if self.comm.rank == 0:
+            with open(self._restart, "rb") as fh:
+                restart = np.frombuffer(fh.read(), dtype=np.uint8)
+            st = self._accepted
+            own = {"rotation": st["rotation"].tolist(), "rate": st["rate"].tolist(),
+                   "lo_rate": st["lo_rate"].tolist(), "center": st["center"].tolist(),
+                   "servo": st["servo"], "servo_limit": st["servo_limit"], "total_steps": st["total_steps"],
+                   "history": st["history"]}
+            settings = dataclasses.asdict(self.settings)
+            meta = {"settings": settings, "seed": self.seed, "dt": self.dt, "packing": self.packing, "own": own}
+            data = {"format": np.array(CHECKPOINT_FORMAT), "format_version": np.array(1),
+                    "restart": restart, "diameters": self.diameters, "meta": np.array(json.dumps(meta))}
+            atomic_write(path, lambda fh: save_npz(fh, data))
+        self.comm.Barrier()
+        return str(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, comm=None) -> "LammpsCell":
+        """The cell saved by :meth:`save` at ``path`` in a new LAMMPS instance on ``comm``
+        (default ``COMM_SELF``). On as many ranks as the saved cell, it goes on bit for bit
+        (the accepted state is always the file read back, see the module docstring)."""
+        import json
+
+        from mpi4py import MPI
+
+        from granular_ms.dem.checkpoint import CheckpointError
+        from granular_ms.npzformat import open_npz
+
+        comm = comm if comm is not None else MPI.COMM_SELF
+        payload = None
+        if comm.rank == 0:
+            where = f"LAMMPS cell checkpoint {path}"
+            try:
+                with open_npz(path, where, CheckpointError) as npz:
+                    if "format" not in npz.files or npz.scalar("format", str) != CHECKPOINT_FORMAT:
+                        raise CheckpointError(f"{where}: not a {CHECKPOINT_FORMAT} file")
+                    meta = json.loads(npz.scalar("meta", str))
+                    payload = {"restart": np.asarray(npz["restart"], dtype=np.uint8).tobytes(),
+                               "diameters": np.asarray(npz["diameters"], dtype=float), "meta": meta}
+            except CheckpointError as exc:
+                payload = exc
+        payload = comm.bcast(payload, root=0)
+        if isinstance(payload, Exception):
+            raise payload
+        meta = payload["meta"]
+        settings = dict(meta["settings"])
+        if settings.get("contact") is not None:
+            settings["contact"] = ContactParameters.from_dict(settings["contact"])
+        return cls(LammpsCellSettings(**settings), seed=int(meta["seed"]), comm=comm, _saved=payload)
+
+    def _resume(self, saved: dict) -> None:
+        """The rest of ``__init__`` for :meth:`load`."""
+        meta = saved["meta"]
+        self.packing = dict(meta["packing"])
+        if self.comm.rank == 0:
+            with open(self._restart, "wb") as fh:
+                fh.write(saved["restart"])
+        self.comm.Barrier()
+        own = meta["own"]
+        self.servo = self._make_servo(self.settings.mean_stress, drive=True)
+        self._accepted = {"rotation": np.array(own["rotation"]), "rate": np.array(own["rate"]),
+                          "lo_rate": np.array(own["lo_rate"]), "center": np.array(own["center"]),
+                          "servo": dict(own["servo"]), "servo_limit": float(own["servo_limit"]),
+                          "total_steps": int(own["total_steps"]),
+                          "history": None if own["history"] is None else int(own["history"])}
+        self._restore()
 
     def accept(self) -> None:
         self._fold_box()
@@ -743,4 +931,5 @@ class LammpsCell:
         self._restore()
 
 
-__all__ = ["LammpsCell", "LammpsCellSettings", "lammps_available", "log_strain", "random_sequential_addition"]
+__all__ = ["CHECKPOINT_FORMAT", "LammpsCell", "LammpsCellSettings", "lammps_available", "log_strain",
+           "random_sequential_addition"]
