@@ -148,11 +148,20 @@ def test_fig9_brick_mesh_on_the_dic_element_centroids(experiment):
     tagged = meshes.dic_bricks(COMM, centres)
     assert tagged.kind == "grid" and tagged.cell == "hexahedron"
     x = tagged.mesh.geometry.x
-    # every FE node is a DIC element centroid of the cropped region
+    # every FE node is a point of the DIC element lattice inside the cropped region: a kept
+    # centroid, or a hole left by elements dropped on a bad node, between kept centroids of
+    # its column
     from scipy.spatial import cKDTree
 
     d, _ = cKDTree(centres).query(x)
-    assert d.max() < 1e-9
+    spacing = np.asarray(a.grid.spacing, float)
+    lattice = (x - centres.min(axis=0)) / spacing
+    assert np.abs(lattice - np.round(lattice)).max() < 1e-6
+    for point in x[d > 1e-9]:
+        column = centres[np.all(np.abs(centres[:, :2] - point[:2]) < 1e-9, axis=1)]
+        assert column[:, 2].min() < point[2] < column[:, 2].max()
+    # the bad nodes inside the specimen do not cut the box: it spans the kept region's height
+    assert x[:, 2].max() - x[:, 2].min() > 0.5 * (centres[:, 2].max() - centres[:, 2].min())
     nx, ny, nz = tagged.dimensions["nodes"]
     assert nx == ny and nx >= 3 and nz >= 5
     lo, hi = np.array(tagged.dimensions["origin"]), np.array(tagged.dimensions["origin"]) + tagged.dimensions["lengths"]

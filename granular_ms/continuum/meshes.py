@@ -404,10 +404,15 @@ def dic_bricks(comm, centres: np.ndarray, rank: int = 0) -> TaggedMesh:
     """The paper's Fig. 9 mesh: trilinear bricks whose nodes are DIC element centroids.
 
     ``centres`` ``(E, 3)`` are the centroids of the kept DIC elements (m, on a regular lattice,
-    possibly with holes where elements were dropped). The mesh is the :func:`grid` on the
-    largest box of lattice points, centred on the axis x = y = 0, whose every point is a
-    centroid: all z levels between the lowest and the highest one that are complete over
-    that square. Every rank passes the same centres.
+    possibly with holes where elements were dropped). The cropping is a cylinder; a hole
+    inside it (the elements dropped on a bad node) is part of the specimen and of the mesh,
+    since the PIV field is looked up by location and a brick needs no DIC data of its own: a
+    lattice point counts when its vertical column holds a kept centroid below it and one above
+    it (or is one). Counting only the kept centroids, each bad node cuts the box: on the default
+    manufactured set its 12 bad nodes left 4 × 4 × 4 bricks of a region 18 bricks tall. The
+    mesh is the :func:`grid` on the largest box of lattice points, centred on the axis
+    x = y = 0, whose every point counts: all z levels between the lowest and the highest one
+    that are complete over that square. Every rank passes the same centres.
     """
     c = np.asarray(centres, float)
     if c.ndim != 2 or c.shape[1] != 3 or c.shape[0] < 8:
@@ -420,6 +425,10 @@ def dic_bricks(comm, centres: np.ndarray, rank: int = 0) -> TaggedMesh:
         index.append(i)
     occupied = np.zeros([len(a) for a in axes], dtype=bool)
     occupied[index[0], index[1], index[2]] = True
+    # a point between kept centroids of its column lies inside the cropped cylinder
+    below = np.maximum.accumulate(occupied, axis=2)
+    above = np.maximum.accumulate(occupied[:, :, ::-1], axis=2)[:, :, ::-1]
+    occupied = below & above
     ic = [int(np.argmin(np.abs(axes[d]))) for d in range(2)]  # the lattice column nearest the axis
     best = None
     for h in range(1, max(occupied.shape[:2])):
