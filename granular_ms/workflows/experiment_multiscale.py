@@ -278,15 +278,21 @@ def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None
     estimate.check_resources(need, f"--mesh-size {size:g}", available)
 
 
-def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
-    """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder)."""
+def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, field=None,
+                recorder: StageRecorder | None = None):
+    """The gmsh cylinder driven by the DIC PIV field; all ranks. Returns (records, summary, recorder).
+
+    ``field`` replaces the PIV field of the analysis (:class:`DicField` with ``predict=True``,
+    wrapped by the drive of ``cfg``) and ``recorder`` the :class:`StageRecorder` of the map
+    stage (``benchmarks/band_kinematics.py`` passes its own to keep the model's strains)."""
     from granular_ms.config import RunConfig
     from granular_ms.continuum import meshes
     from granular_ms.multiscale import run_continuum
     from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.dic import DicField
 
-    field = DicField.from_analysis(a, predict=True)
+    if field is None:
+        field = DicField.from_analysis(a, predict=True)
     if cfg.drive == "measured-region":
         field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
                                     0.5 * float(np.linalg.norm(a.grid.spacing)), comm)
@@ -312,8 +318,9 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None):
                         provider={"name": "dic", "drive": cfg.drive}, output_dir=out_dir,
                         write_xdmf=False, source="experiment multiscale")
     map_stage = min(int(cfg.map_stage), a.num_stages)
-    recorder = StageRecorder(map_stage * int(cfg.steps_per_stage), a.specimen.to_local(a.centres),
-                             a.grid.spacing)
+    if recorder is None:
+        recorder = StageRecorder(map_stage * int(cfg.steps_per_stage), a.specimen.to_local(a.centres),
+                                 a.grid.spacing)
     done = run_continuum(run_cfg, comm, out_dir, field=field, mesh=tagged, writer=recorder)
     return done.records, done.summary, recorder
 
