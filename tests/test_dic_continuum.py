@@ -161,7 +161,7 @@ def test_fig9_brick_mesh_on_the_dic_element_centroids(experiment):
         column = centres[np.all(np.abs(centres[:, :2] - point[:2]) < 1e-9, axis=1)]
         assert column[:, 2].min() < point[2] < column[:, 2].max()
     # the bad nodes inside the specimen do not cut the box: it spans the kept region's height
-    assert x[:, 2].max() - x[:, 2].min() > 0.5 * (centres[:, 2].max() - centres[:, 2].min())
+    assert tagged.dimensions["lengths"][2] > 0.5 * (centres[:, 2].max() - centres[:, 2].min())
     nx, ny, nz = tagged.dimensions["nodes"]
     assert nx == ny and nx >= 3 and nz >= 5
     lo, hi = np.array(tagged.dimensions["origin"]), np.array(tagged.dimensions["origin"]) + tagged.dimensions["lengths"]
