@@ -9,7 +9,8 @@ elastic strain of the load's increment: the band's plastic strain is a jump stra
 sym(j ⊗ n), with no part in the band's plane. This script runs the model of
 ``granular-ms demo experiment-multiscale`` (defaults of
 :class:`~granular_ms.workflows.experiment_multiscale.ExperimentConfig`) and reports, from the
-stage before the localisation stage to ``--stage`` (default the demo's map stage):
+stage before the localisation stage (or ``--from-stage``) to ``--stage`` (default the
+demo's map stage):
 
 - the platen travel from the volume integral of Δε_zz, split into its elastic and plastic
   parts and, for the plastic part, into the band (within the half-thickness of the plane
@@ -64,6 +65,7 @@ def main(argv=None) -> dict | None:
     parser.add_argument("--data", help="DIC data set (default: the manufactured one, into OUT/data)")
     parser.add_argument("--out", default="results/band_kinematics")
     parser.add_argument("--stage", type=int, default=em.ExperimentConfig.map_stage)
+    parser.add_argument("--from-stage", type=int, help="start (default: the stage before localisation)")
     parser.add_argument("--outside-mu", type=float, help="outside mu after the localisation stage")
     args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
@@ -81,7 +83,10 @@ def main(argv=None) -> dict | None:
         b = np.array(field.beta_outside, float)
         b[split:] = args.outside_mu - field.mu_cv
         field = dataclasses.replace(field, beta_outside=b)
-    keep = {split - 1, stage}
+    start = split - 1 if args.from_stage is None else int(args.from_stage)
+    if not 0 <= start < stage:
+        parser.error(f"--from-stage must lie in 0..{stage - 1}")
+    keep = {start, stage}
     centres = a.specimen.to_local(a.centres)
 
     class Keeper(em.StageRecorder):
@@ -103,7 +108,7 @@ def main(argv=None) -> dict | None:
     if comm.rank != 0:
         return None
     s0, s1 = ({key: np.concatenate([g[k][key] for g in gathered]) for key in gathered[0][k]}
-              for k in (split - 1, stage))
+              for k in (start, stage))
     point, normal, half = fit_plane(centres, a.in_band, float(np.min(a.grid.spacing)))
     if normal[2] < 0:
         normal = -normal
@@ -144,13 +149,13 @@ def main(argv=None) -> dict | None:
     c = a.calibration
     young = 9.0 * c.bulk_modulus * c.shear_modulus / (3.0 * c.bulk_modulus + c.shear_modulus)
     height = float(a.specimen.height)
-    exp_travel = {"total": -float(ea[stage] - ea[split - 1]) * height,
-                  "elastic": -float(q_exp[stage] - q_exp[split - 1]) / young * height}
+    exp_travel = {"total": -float(ea[stage] - ea[start]) * height,
+                  "elastic": -float(q_exp[stage] - q_exp[start]) / young * height}
     exp_travel["plastic"] = exp_travel["total"] - exp_travel["elastic"]
     result = {
-        "data": str(data), "stages": [split - 1, stage], "outside_mu": args.outside_mu,
+        "data": str(data), "stages": [start, stage], "outside_mu": args.outside_mu,
         "experiment_platen_travel_m": exp_travel,
-        "q_stages": [float(records[k * spp].q) for k in (split - 1, stage)],
+        "q_stages": [float(records[k * spp].q) for k in (start, stage)],
         "platen_travel_m": travel, "plastic_travel_m": plastic_travel,
         "band_plastic_increment_nmy": local.tolist(), "band_plastic_eps_s": es,
         "band_in_plane_share": in_plane, "band_axial_per_shear": float(-mean[2, 2] / es),
@@ -160,10 +165,10 @@ def main(argv=None) -> dict | None:
         "mean_eps_s_model_element_average": float(np.nanmean(element_mean[measured])),
     }
     mm = 1e3
-    print(f"experiment, stages {split - 1} -> {stage}: platen travel {exp_travel['total'] * mm:+.3f} mm = "
+    print(f"experiment, stages {start} -> {stage}: platen travel {exp_travel['total'] * mm:+.3f} mm = "
           f"elastic {exp_travel['elastic'] * mm:+.3f} + plastic {exp_travel['plastic'] * mm:+.3f}; q "
-          f"{q_exp[split - 1] / 1e3:.1f} -> {q_exp[stage] / 1e3:.1f} kPa")
-    print(f"model, stages {split - 1} -> {stage}: platen travel {travel['total'] * mm:+.3f} mm = elastic "
+          f"{q_exp[start] / 1e3:.1f} -> {q_exp[stage] / 1e3:.1f} kPa")
+    print(f"model, stages {start} -> {stage}: platen travel {travel['total'] * mm:+.3f} mm = elastic "
           f"{travel['elastic'] * mm:+.3f} + plastic {travel['plastic'] * mm:+.3f} (band "
           f"{plastic_travel['band'] * mm:+.3f}, flanks {plastic_travel['flanks'] * mm:+.3f}, rest "
           f"{plastic_travel['rest'] * mm:+.3f}); q {result['q_stages'][0] / 1e3:.1f} -> "
