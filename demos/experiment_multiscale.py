@@ -28,8 +28,8 @@ PINNED = {
     # and Debian 13 (0.9, gmsh 4.13), measured; the others agree within the tests' tolerances
     "default": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
                 "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
-    "family_b": {"relative_l2_q": 0.1064946, "peak_q_multiscale": 703410.8,
-                 "final_q_multiscale": 703410.8, "band_overlap": 0.1237, "mean_eps_s_model": 0.13674},
+    "family_b": {"relative_l2_q": 0.0975153, "peak_q_multiscale": 703345.6,
+                 "final_q_multiscale": 703070.0, "band_overlap": 0.1546, "mean_eps_s_model": 0.137531},
 }
 
 

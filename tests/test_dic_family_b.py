@@ -317,6 +317,15 @@ def test_beta_outside_is_plastic_not_an_elastic_artefact(analysis, dataset):
         assert analysis.beta_outside[k] + analysis.mu_cv >= truth["mu_cv"]
 
 
+def test_beta_outside_is_measured_away_from_the_band_edge(analysis, dataset):
+    """The outside hardens while the band forms (stages 5, 6); the elements beside the band
+    straddle its edge and would pull the outside's β towards the band's (0.147 and 0.219 with
+    them: granular_ms.dic.band.outside_of)."""
+    _, truth = dataset
+    for k in (5, 6):
+        assert analysis.beta_outside[k] == pytest.approx(truth["stages"][k]["homogeneous_beta"], abs=0.01)
+
+
 def test_band_beta_is_plastic(analysis, dataset):
     _, truth = dataset
     for k in (7, 8):

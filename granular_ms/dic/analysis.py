@@ -32,8 +32,9 @@
    is raised when the two differ by more than 0.02;
 9. the PIV curves: β = 0 in the elastic stages and from the critical-state stage on (default:
    the last stage); before the localisation stage band and outside follow the homogeneous β
-   of all kept elements; from it on the band follows its own curve and the outside its own
-   while it flows (median plastic Δε_s at least ``outside_flow`` (0.1) of its median Δε_s and above
+   of all kept elements; from it on the band follows its own curve and the outside (the
+   elements not in the band and not sharing a face with a band element, which may straddle
+   its edge) its own while it flows (median plastic Δε_s at least ``outside_flow`` (0.1) of its median Δε_s and above
    three times the DIC noise, the median plastic Δε_s of the elastic stages); when it stops
    flowing it keeps the friction it had, the measured −q/p at the end of its last plastic
    stage, i.e. β = −q/p − μ_cv there (an elastically unloading block must not yield below the
@@ -470,7 +471,9 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
     in_band = band_mod.identify_band(centres, gamma[-1], specimen, options.threshold, None)
     averaged = band_mod.identify_band(centres, gamma[-1], specimen, options.threshold,
                                       options.central)
-    regions = {"global": np.ones(ne, dtype=bool), "band": averaged, "outside": ~in_band}
+    # the outside is measured away from the band's edge (band_mod.outside_of)
+    outside = band_mod.outside_of(centres, in_band, grid.spacing)
+    regions = {"global": np.ones(ne, dtype=bool), "band": averaged, "outside": outside}
     acc = {name: np.zeros((n_st + 1, 3, 3)) for name in regions}
     for k in range(n_st):  # recomputed rather than stored: the memory stays O(E)
         d_eps = increment(k)
@@ -500,8 +503,8 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
         warnings.append(f"no stage after the elastic ones localises in the band (ratios "
                         f"{', '.join(f'{v:.2f}' for v in ratios)}); the PIVs stay homogeneous")
     with np.errstate(all="ignore"):
-        out_med_p = np.nanmedian(eps_s_p[:, ~in_band], axis=1) if (~in_band).any() else np.zeros(n_st)
-        out_med = np.nanmedian(eps_s[:, ~in_band], axis=1) if (~in_band).any() else np.ones(n_st)
+        out_med_p = np.nanmedian(eps_s_p[:, outside], axis=1) if outside.any() else np.zeros(n_st)
+        out_med = np.nanmedian(eps_s[:, outside], axis=1) if outside.any() else np.ones(n_st)
     # the DIC noise in a plastic shear increment: what the elastic stages show (no plastic
     # strain there), so that a stiff block unloading by less than the noise is not "flowing"
     noise = float(np.nanmedian(eps_s_p[:last_el])) if last_el > 0 else 0.0

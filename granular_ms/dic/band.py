@@ -47,6 +47,26 @@ def identify_band(centres: np.ndarray, gamma: np.ndarray, specimen: Specimen,
     return band
 
 
+def outside_of(centres: np.ndarray, in_band: np.ndarray, spacing) -> np.ndarray:
+    """Elements ``(n,)`` of the outside whose β is measured: not in the band, and not sharing a
+    face with a band element (a centre one ``spacing`` from a band centre along an axis).
+
+    An element beside the band may straddle its edge: it holds part of the band's jump, and
+    its plastic β lies between the band's and the outside's. On the second manufactured family
+    (elements of 3 mm, a 7.5 mm band) these are 81 of the 438 outside elements and pull the
+    outside's median plastic β at stages 5 and 6 down to 0.147 and 0.219; without them it is
+    0.169 and 0.265 (answers 0.17 and 0.26).
+    """
+    from scipy.spatial import cKDTree
+
+    in_band = np.asarray(in_band, bool)
+    if not in_band.any():
+        return ~in_band
+    scaled = np.asarray(centres, float) / np.asarray(spacing, float)
+    d, _ = cKDTree(scaled[in_band]).query(scaled)
+    return ~in_band & (d > 1.0 + 1e-6)
+
+
 def fit_plane(centres: np.ndarray, in_band: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray, float] | None:
     """Mid-plane of a planar band: ``(point, unit normal, half-thickness)``, m, or None.
 
