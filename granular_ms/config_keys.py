@@ -169,6 +169,8 @@ PROVIDERS = {
         Key("particles", Integer(ge=MIN_CELL_PARTICLES, le=1_000_000), 300, "spheres per cell"),
         Key("d50", Real("m", gt=0.0, le=1.0), 1e-3, "median sphere diameter of the cells"),
         Key("seed", Integer(ge=0, le=2**32 - 1), 0, "seed of the packings (each cell's is (seed, element id))"),
+        Key("compaction_friction", Real(ge=0.0, le=1.0), 0.0,
+            "particle friction while a cell is compacted to its first mean stress (0: the densest packing)"),
         Key("max_halvings", Integer(ge=0, le=10), 3,
             "how often a cell without equilibrium is driven again in halves before it keeps its last μ, β"),
     ],

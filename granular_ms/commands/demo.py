@@ -9,7 +9,12 @@ variant (default: both, 8 octants and the whole sample as one cell).
 (by default a manufactured Hostun-like one written into ``DIR/data``), calibrates, runs the
 gmsh cylinder and compares (:mod:`granular_ms.workflows.experiment_multiscale`).
 
-Both run under ``mpirun -n N`` (serial parts on rank 0, files written by rank 0) and print
+``granular-ms demo semi-concurrent --out DIR [--seed S] [--engine builtin|lammps] ...`` runs
+the same DEM triaxial (the DNS, cached in ``DIR/dem``), the hierarchical 8-brick continuum of its
+octant PIVs and the 8-brick continuum with a live grain cell per brick, and compares the three
+(:mod:`granular_ms.workflows.semiconcurrent`).
+
+All run under ``mpirun -n N`` (serial parts on rank 0, files written by rank 0) and print
 where the figures are.
 """
 
@@ -129,6 +134,83 @@ def run_dem(args) -> int:
     summary = dem_demo(args)
     if MPI.COMM_WORLD.rank == 0:
         report_dem(summary, args.out)
+    return 0
+
+
+#: The options of the semi-concurrent demo: the DNS's (as the DEM demo's) and the live cells'.
+SEMI_OPTIONS = tuple(o for o in DEM_OPTIONS if o.field in (
+    "particles", "confining", "axial_strain", "snapshot_spacing", "seed", "inertial_number",
+    "block_steps", "probe_strain", "steps_per_stage", "linear_solver")) + (
+    Option("engine", help="engine of the live cells: the built-in DEM's periodic cell or LAMMPS's"),
+    Option("cell_particles", key="particles", help="spheres per live cell (1800/8: the grains of one "
+           "octant of the DNS)"),
+    Option("cell_inertial_number", type=T.checked(Real(gt=0.0, le=1e-2), "cell inertial number"),
+           metavar="I", help="inertial number of the cells' deviatoric drive"),
+    Option("compaction_friction", help="particle friction while the cells are compacted (0: the "
+           "densest packing, as the DNS's consolidation)"),
+    Option("first_step_mu", type=T.checked(Real(gt=0.0, lt=3.0), "first-step mu"), metavar="MU",
+           help="friction of the bricks before their cell has answered (the first step, elastic)"),
+)
+
+
+def add_semi_arguments(p: argparse.ArgumentParser, out_default: str | None = None) -> None:
+    """Options of the semi-concurrent demo (shared with ``demos/semiconcurrent.py``)."""
+    from granular_ms.config_keys import PROVIDERS
+    from granular_ms.workflows.semiconcurrent import SemiConcurrentConfig
+
+    p.add_argument("--out", required=out_default is None, default=out_default, metavar="DIR",
+                   help="output directory (the DNS is cached in DIR/dem)"
+                   + (f" (default {out_default})" if out_default else ""))
+    add_options(p, SemiConcurrentConfig, DEM + SOLVER + PROVIDERS["live"], SEMI_OPTIONS)
+
+
+def semi_config(args):
+    from granular_ms.workflows.semiconcurrent import SemiConcurrentConfig
+
+    return from_args(SemiConcurrentConfig, args)
+
+
+def report_semi(summary: dict, out) -> None:
+    """The lines a user reads at the end of the semi-concurrent demo (rank 0)."""
+    init = summary["initial_state"]
+    dns = init["dns"]
+    sf = init["cells_solid_fraction"]
+    dem = f"reused from {out}/dem" if summary["dem"]["cached"] else "ran in %.0f s" % summary["wall_time_s"]["dem"]
+    print(f"DNS: {summary['dem']['n_particles']} spheres, {dem}; consolidated at p {dns['p'] / 1e3:.1f} kPa, "
+          f"solid fraction {dns['core']['solid_fraction']:.4f} in its core "
+          f"({dns['solid_fraction_box']:.4f} over the box)")
+    print(f"live cells: {summary['cells']['count']} of {summary['config']['cell_particles']} spheres "
+          f"({summary['config']['engine']}), solid fraction {sf[0]:.4f}..{sf[2]:.4f} "
+          f"(mean {100 * init['solid_fraction_difference']:+.2f} % against the DNS's core), "
+          f"p {init['cells_p'][1] / 1e3:.1f} kPa")
+    for name, v in summary["variants"].items():
+        print(f"{name.replace('_', '-')}: relative L2 difference of q {100 * v['relative_l2_q']:.2f} %, "
+              f"of eps_v {100 * v['relative_l2_eps_v']:.2f} %; peak q {v['peak_q_multiscale'] / 1e3:.1f} kPa "
+              f"(DNS {v['peak_q_direct'] / 1e3:.1f} kPa)")
+    print(f"figures: {', '.join(f'{out}/{name}' for name in summary['figures'].values())}; "
+          f"numbers in {out}/summary.json, curves in {out}/comparison.csv and {out}/cells.csv "
+          f"({summary['wall_time_s']['total']:.0f} s on {summary['ranks']} rank(s))")
+
+
+def semi_demo(args) -> dict:
+    """The semi-concurrent demo into ``args.out``, written as a unit; returns its summary."""
+    from mpi4py import MPI
+
+    from granular_ms.staging import staged
+    from granular_ms.workflows import semiconcurrent
+
+    comm = MPI.COMM_WORLD
+    cfg = _checked(semi_config, args)
+    with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
+        return semiconcurrent.run(stage, cfg, comm, final=args.out)
+
+
+def run_semi(args) -> int:
+    from mpi4py import MPI
+
+    summary = semi_demo(args)
+    if MPI.COMM_WORLD.rank == 0:
+        report_semi(summary, args.out)
     return 0
 
 
@@ -295,7 +377,8 @@ def run_script(name: str, main) -> None:
 def register(sub) -> None:
     p = sub.add_parser("demo", help="the paper's two multiscale computations, end to end",
                        description="The paper's two multiscale computations, end to end: "
-                       "dem-multiscale and experiment-multiscale.")
+                       "dem-multiscale and experiment-multiscale; and semi-concurrent, the DEM "
+                       "triaxial with a live grain cell per brick.")
     dsub = p.add_subparsers(dest="demo_command", metavar="DEMO")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
     d = dsub.add_parser("dem-multiscale", help="DEM triaxial vs its 8-brick (or 1-cell) multiscale model",
@@ -310,3 +393,10 @@ def register(sub) -> None:
                         "cylinder: fig10 ... fig13 PNGs, curves CSV, summary.json.")
     add_experiment_arguments(e)
     e.set_defaults(func=run_experiment)
+    c = dsub.add_parser("semi-concurrent", help="DEM triaxial vs the 8-brick model with a live grain cell per brick",
+                        description="Built-in DEM triaxial (the DNS, cached in OUT/dem), the "
+                        "hierarchical 8-brick continuum of its octant PIVs, and the 8-brick "
+                        "continuum with a live periodic grain cell in every brick: fig_response.png, "
+                        "fig_cells.png, comparison.csv, cells.csv, summary.json.")
+    add_semi_arguments(c)
+    c.set_defaults(func=run_semi)

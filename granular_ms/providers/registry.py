@@ -67,27 +67,15 @@ def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVFi
 
 def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=None, region_max=None,
           threshold=None, particles: int = 300, d50: float = 1e-3, seed: int = 0,
-          max_halvings: int = 3) -> PIVField:
+          compaction_friction: float = 0.0, max_halvings: int = 3) -> PIVField:
     from granular_ms.providers.live_cells import LiveCellField
+    from granular_ms.semiconcurrent.engines import ENGINES, cell_maker
     from granular_ms.semiconcurrent.hot import HotElements
 
-    if engine not in ("builtin", "lammps"):
+    if engine not in ENGINES:
         raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin' or 'lammps'")
-
-    def make_cell(element_id: int, mean_stress: float):
-        if engine == "lammps":
-            import numpy as np
-
-            from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
-
-            settings = LammpsCellSettings(n_particles=int(particles), mean_stress=mean_stress, d50=float(d50))
-            # one seed per (seed, element): the same cell on any rank count
-            cell_seed = int(np.random.SeedSequence([int(seed), element_id]).generate_state(1)[0])
-            return LammpsCell(settings, seed=cell_seed)
-        from granular_ms.semiconcurrent.dem_cell import DemGrainCell
-
-        return DemGrainCell.prepared(element_id, mean_stress, particles=int(particles), d50=float(d50),
-                                     seed=int(seed))
+    make_cell = cell_maker(engine, particles=int(particles), d50=float(d50), seed=int(seed),
+                           compaction_friction=float(compaction_friction))
 
     region = None if region_min is None else [region_min, region_max]
     return LiveCellField(make_cell, from_config(fallback), HotElements(hot, region, threshold),

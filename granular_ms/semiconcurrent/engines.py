@@ -1,0 +1,54 @@
+"""The grain cells of the two engines, made the same way for every element.
+
+:func:`cell_maker` returns the ``make_cell(element_id, mean_stress)`` of a
+:class:`~granular_ms.semiconcurrent.farm.Farm`: a periodic packing of ``particles`` spheres
+(the triaxial's uniform distribution of median diameter ``d50``, d_max/d_min = 2), seeded by
+``(seed, element_id)`` so that a cell does not depend on the rank that runs it, compacted
+isotropically to the element's first mean stress with the particle friction lowered to
+``compaction_friction`` (0: the densest packing, as the DEM triaxial's consolidation), and
+driven at the inertial number ``inertial_number``. The contact law is ``andrade2011`` at the
+magnitude of that first mean stress: in a triaxial, whose elements start at the confining
+pressure, the stiffness of the DEM triaxial's grains.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+ENGINES = ("builtin", "lammps")
+
+
+def cell_seed(seed: int, element_id: int) -> int:
+    """The packing seed of an element's cell: one per ``(seed, element id)``."""
+    return int(np.random.SeedSequence([int(seed), int(element_id)]).generate_state(1)[0])
+
+
+def cell_maker(engine: str = "builtin", particles: int = 300, d50: float = 1e-3, seed: int = 0,
+               inertial_number: float = 1e-3, compaction_friction: float = 0.0):
+    """``make_cell(element_id, mean_stress)`` of the engine (see the module docstring)."""
+    if engine not in ENGINES:
+        raise ValueError(f"grain cell engine {engine!r}; expected one of {ENGINES}")
+
+    def make_builtin(element_id: int, mean_stress: float):
+        from granular_ms.dem.periodic_loading import CellSettings
+        from granular_ms.semiconcurrent.dem_cell import DemGrainCell
+
+        settings = dataclasses.replace(CellSettings(), inertial_number=float(inertial_number))
+        return DemGrainCell.prepared(element_id, mean_stress, particles=int(particles), d50=float(d50),
+                                     seed=int(seed), settings=settings,
+                                     compaction_friction=float(compaction_friction))
+
+    def make_lammps(element_id: int, mean_stress: float):
+        from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
+
+        settings = LammpsCellSettings(n_particles=int(particles), mean_stress=mean_stress, d50=float(d50),
+                                      generation_friction=float(compaction_friction),
+                                      inertial_number=float(inertial_number))
+        return LammpsCell(settings, seed=cell_seed(seed, element_id))
+
+    return make_builtin if engine == "builtin" else make_lammps
+
+
+__all__ = ["ENGINES", "cell_maker", "cell_seed"]
