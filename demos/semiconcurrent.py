@@ -5,7 +5,8 @@ simulation or DNS) is predicted twice by the same 2 × 2 × 2 Drucker–Prager c
 from the DNS's small-strain probes): hierarchically, each brick taking μ and β from the PIV
 history its octant of the DNS recorded; and semi-concurrently, each brick owning a live periodic
 cell of 225 spheres (the grains of an octant; the DNS's size distribution and contact law,
-compacted frictionless to the confining pressure as the DNS is consolidated) that is driven, at
+compacted to the confining pressure with a particle friction of 0.02, which gives the solid
+fraction of the DNS's consolidated core) that is driven, at
 every load step, by the brick's deviatoric strain increment at the brick's mean stress and
 answers μ = −q/p and β = Δε_v/Δε_s for the next step. q and ε_v against ε_s of the three,
 relative L2 differences against the DNS, μ and β of every cell along its own strain path.

@@ -79,7 +79,7 @@ def test_every_brick_has_its_own_cell_on_its_own_strain_path(demo_run):
     _, out, summary = demo_run
     init = summary["initial_state"]
     assert len(init["cells"]) == 8 and summary["cells"]["count"] == 8
-    # the cells start at the DNS's confining pressure, as dense as a frictionless compaction makes them
+    # the cells start at the DNS's confining pressure, about as dense as its core
     for c in init["cells"].values():
         assert c["p"] == pytest.approx(-170e3, rel=0.01) and 0.60 < c["solid_fraction"] < 0.67
     assert init["dns"]["p"] == pytest.approx(-170e3, rel=0.01)

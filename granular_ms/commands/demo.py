@@ -147,7 +147,7 @@ SEMI_OPTIONS = tuple(o for o in DEM_OPTIONS if o.field in (
     Option("cell_inertial_number", type=T.checked(Real(gt=0.0, le=1e-2), "cell inertial number"),
            metavar="I", help="inertial number of the cells' deviatoric drive"),
     Option("compaction_friction", help="particle friction while the cells are compacted (0: the "
-           "densest packing, as the DNS's consolidation)"),
+           "densest packing; the default gives the solid fraction of the DNS's core)"),
     Option("first_step_mu", type=T.checked(Real(gt=0.0, lt=3.0), "first-step mu"), metavar="MU",
            help="friction of the bricks before their cell has answered (the first step, elastic)"),
 )

@@ -14,7 +14,12 @@
    the brick's, and answers μ = −q/p and β = Δε_v/Δε_s for the next step. A cell holds
    ``cell_particles`` spheres (default 1800/8: the grains of one octant), of the DNS's size
    distribution and contact law, seeded by (``seed``, element id), compacted isotropically to
-   the brick's first mean stress (the confining pressure) frictionless, as the DNS is consolidated.
+   the brick's first mean stress (the confining pressure) with the particle friction lowered to
+   ``compaction_friction`` (default 0.02), then held there with the grains' friction. The DNS is
+   consolidated frictionless too, but between walls, from a lattice, at a higher rate: its core
+   ends at a solid fraction of 0.636 (seed 0), which a periodic cell compacted frictionless
+   overshoots (0.643 on average over the 8 cells) and a friction of 0.02 matches (0.637 over
+   the 8 cells of seed 1). A denser cell peaks higher and dilates sooner.
    Until a cell has answered (the first step) a brick has the fallback μ = ``first_step_mu``,
    β = 0: the first step of 0.001 axial strain is elastic, as the DNS's is.
 
@@ -86,7 +91,7 @@ class SemiConcurrentConfig:
     engine: str = "builtin"
     cell_particles: int = 225
     cell_inertial_number: float = 1e-3
-    compaction_friction: float = 0.0
+    compaction_friction: float = 0.02
     first_step_mu: float = 1.5
     steps_per_stage: int = 1
     linear_solver: str = "mumps"
