@@ -148,6 +148,9 @@ SEMI_OPTIONS = tuple(o for o in DEM_OPTIONS if o.field in (
            metavar="I", help="inertial number of the cells' deviatoric drive"),
     Option("compaction_friction", help="particle friction while the cells are compacted (0: the "
            "densest packing; the default gives the solid fraction of the DNS's core)"),
+    Option("strain_measure", help="the cells' increments: in the continuum's small-strain measure "
+           "(F = I + eps, as the DNS's strain) or their own logarithmic ones"),
+    Option("beta_window", help="increments each cell's beta is taken over (its last ones)"),
     Option("first_step_mu", type=T.checked(Real(gt=0.0, lt=3.0), "first-step mu"), metavar="MU",
            help="friction of the bricks before their cell has answered (the first step, elastic)"),
 )

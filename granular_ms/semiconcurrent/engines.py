@@ -18,6 +18,9 @@ import dataclasses
 import numpy as np
 
 ENGINES = ("builtin", "lammps")
+#: The strain measures a cell can answer in: its own (logarithmic) or a small-strain
+#: continuum's (:class:`~granular_ms.semiconcurrent.measure.SmallStrainCell`).
+STRAIN_MEASURES = ("log", "small")
 
 
 def cell_seed(seed: int, element_id: int) -> int:
@@ -26,10 +29,17 @@ def cell_seed(seed: int, element_id: int) -> int:
 
 
 def cell_maker(engine: str = "builtin", particles: int = 300, d50: float = 1e-3, seed: int = 0,
-               inertial_number: float = 1e-3, compaction_friction: float = 0.0):
-    """``make_cell(element_id, mean_stress)`` of the engine (see the module docstring)."""
+               inertial_number: float = 1e-3, compaction_friction: float = 0.0,
+               strain_measure: str = "log", beta_window: int = 1):
+    """``make_cell(element_id, mean_stress)`` of the engine (see the module docstring); with
+    ``strain_measure = "small"`` the cell is driven and answers in the strain measure of a
+    small-strain continuum (:class:`~granular_ms.semiconcurrent.measure.SmallStrainCell`); with
+    ``beta_window`` > 1 it answers β over its last ``beta_window`` increments
+    (:class:`~granular_ms.semiconcurrent.measure.WindowedCell`)."""
     if engine not in ENGINES:
         raise ValueError(f"grain cell engine {engine!r}; expected one of {ENGINES}")
+    if strain_measure not in STRAIN_MEASURES:
+        raise ValueError(f"strain measure {strain_measure!r}; expected one of {STRAIN_MEASURES}")
 
     def make_builtin(element_id: int, mean_stress: float):
         from granular_ms.dem.periodic_loading import CellSettings
@@ -48,7 +58,19 @@ def cell_maker(engine: str = "builtin", particles: int = 300, d50: float = 1e-3,
                                       inertial_number=float(inertial_number))
         return LammpsCell(settings, seed=cell_seed(seed, element_id))
 
-    return make_builtin if engine == "builtin" else make_lammps
+    make = make_builtin if engine == "builtin" else make_lammps
+    if strain_measure == "log" and int(beta_window) == 1:
+        return make
+
+    def make_wrapped(element_id: int, mean_stress: float):
+        from granular_ms.semiconcurrent.measure import SmallStrainCell, WindowedCell
+
+        cell = make(element_id, mean_stress)
+        if strain_measure == "small":
+            cell = SmallStrainCell(cell)
+        return WindowedCell(cell, int(beta_window)) if int(beta_window) > 1 else cell
+
+    return make_wrapped
 
 
-__all__ = ["ENGINES", "cell_maker", "cell_seed"]
+__all__ = ["ENGINES", "STRAIN_MEASURES", "cell_maker", "cell_seed"]

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from granular_ms.providers.live_cells import LiveCellField
-from granular_ms.semiconcurrent.engines import ENGINES
+from granular_ms.semiconcurrent.engines import ENGINES, STRAIN_MEASURES
 from granular_ms.workflows.compare import common_axis
 from granular_ms.workflows.parallel import on_root
 from granular_ms.workflows.tables import write_table
@@ -92,11 +92,18 @@ class SemiConcurrentConfig:
     cell_particles: int = 225
     cell_inertial_number: float = 1e-3
     compaction_friction: float = 0.02
+    strain_measure: str = "small"
+    beta_window: int = 5
     first_step_mu: float = 1.5
     steps_per_stage: int = 1
     linear_solver: str = "mumps"
 
     def __post_init__(self):
+        if not 1 <= int(self.beta_window) <= 50:
+            raise ValueError(f"semi-concurrent: beta_window must lie in 1..50, found {self.beta_window}")
+        if self.strain_measure not in STRAIN_MEASURES:
+            raise ValueError(f"semi-concurrent: strain_measure must be one of {STRAIN_MEASURES}, "
+                             f"found {self.strain_measure!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"semi-concurrent: engine must be one of {ENGINES}, found {self.engine!r}")
         if int(self.cell_particles) < 20:
@@ -150,11 +157,12 @@ class TrackedCell:
 
     def accept(self):
         self.cell.accept()
-        es = sum(a.eps_s for a in self._pending)
-        ev = sum(a.eps_v for a in self._pending)
+        es = sum(a.info.get("increment_eps_s", a.eps_s) for a in self._pending)
+        ev = sum(a.info.get("increment_eps_v", a.eps_v) for a in self._pending)
         last = self._pending[-1]
         self._eps = (self._eps[0] + es, self._eps[1] + ev)
-        beta = ev / es if es > 0 else float("nan")
+        answered_es = sum(a.eps_s for a in self._pending)  # β as the farm takes it
+        beta = sum(a.eps_v for a in self._pending) / answered_es if answered_es > 0 else float("nan")
         self.history.append((self._eps[0], self._eps[1], float(last.mu), float(beta),
                              float(last.info.get("p", np.nan)), float(last.info.get("q", np.nan))))
         self._pending = []
@@ -165,6 +173,10 @@ class TrackedCell:
 
 
 def _initial_state(cell, engine: str) -> dict:
+    from granular_ms.semiconcurrent.measure import SmallStrainCell, WindowedCell
+
+    while isinstance(cell, (SmallStrainCell, WindowedCell)):
+        cell = cell.cell
     if engine == "builtin":
         c = cell.cell
         from granular_ms import tensors
@@ -209,7 +221,8 @@ def live_field(cfg: SemiConcurrentConfig, steps: int) -> SemiConcurrentField:
 
     make = cell_maker(cfg.engine, particles=cfg.cell_particles, d50=cfg.d50, seed=cfg.seed,
                       inertial_number=cfg.cell_inertial_number,
-                      compaction_friction=cfg.compaction_friction)
+                      compaction_friction=cfg.compaction_friction, strain_measure=cfg.strain_measure,
+                      beta_window=cfg.beta_window)
 
     def make_cell(element_id: int, mean_stress: float):
         t = time.perf_counter()
@@ -237,6 +250,7 @@ def run_config(up, cfg: SemiConcurrentConfig) -> dict:
     data["provider"] = {"name": "live", "engine": cfg.engine, "hot": "all",
                         "particles": int(cfg.cell_particles), "d50": cfg.d50, "seed": int(cfg.seed),
                         "compaction_friction": float(cfg.compaction_friction),
+                        "strain_measure": cfg.strain_measure, "beta_window": int(cfg.beta_window),
                         "fallback": _fallback(cfg)}
     return data
 
@@ -318,10 +332,21 @@ def _cells_state(field: SemiConcurrentField, comm) -> tuple[dict, dict]:
     return dict(sorted(mine.items())), dict(sorted(hist.items()))
 
 
+#: ε_s up to which the curves are compared a second time: where the DNS's ε_v still grows as a
+#: homogeneous cell's does (beyond, the DNS goes on dilating while the cells reach critical state).
+EARLY_EPS_S = 0.10
+
+
 def _relative(records, direct) -> dict:
+    from granular_ms.workflows.compare import relative_l2
     from granular_ms.workflows.dem_multiscale import compare
 
-    return compare(direct, records)
+    es = np.array([r.eps_s for r in records])
+    early = {f"relative_l2_{name}": relative_l2(direct["eps_s"], direct[name], es,
+                                                np.array([getattr(r, name) for r in records]),
+                                                x_hi=EARLY_EPS_S).relative_l2
+             for name in ("q", "eps_v")}
+    return {**compare(direct, records), "up_to_eps_s": {"eps_s": EARLY_EPS_S, **early}}
 
 
 def _curve_table(direct: dict, runs: dict) -> dict:
@@ -396,27 +421,31 @@ def run(out: str | Path, cfg: SemiConcurrentConfig = SemiConcurrentConfig(), com
     from granular_ms.workflows import dem_multiscale
 
     comm = MPI.COMM_WORLD if comm is None else comm
+
+    def say(*args):  # the run's lines once, from rank 0
+        if comm.rank == 0:
+            log.info(*args)
     out = Path(out)
     final = Path(os.path.abspath(out if final is None else final))
     hcfg = cfg.hierarchical()
     t0 = time.perf_counter()
     on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True), f"creating {out}")
-    log.info("semi-concurrent demo: the DNS (%d spheres, seed %d) into %s", cfg.particles, cfg.seed, out / "dem")
+    say("semi-concurrent demo: the DNS (%d spheres, seed %d) into %s", cfg.particles, cfg.seed, out / "dem")
     dem = ensure_run(out / "dem", hcfg.dem_config(), comm=comm, overwrite=True, option="the DEM run")
     t_dem = time.perf_counter() - t0
     up = on_root(comm, lambda: dem_multiscale.upscale(out / "dem", hcfg), "the PIV extraction")
     direct = dem_multiscale.direct_curves(up.global_history, up.axial_strain)
     state = on_root(comm, lambda: dns_state(out / "dem", dem, cfg.d50), "the DNS's consolidated state")
-    log.info("DNS consolidated: p %.5g Pa, core solid fraction %.4f (box %.4f), core coordination %.2f",
+    say("DNS consolidated: p %.5g Pa, core solid fraction %.4f (box %.4f), core coordination %.2f",
              state["p"], state["core"]["solid_fraction"], state["core"]["box_solid_fraction"],
              state["core"]["coordination"])
 
     t = time.perf_counter()
-    log.info("hierarchical 8-brick continuum (the DNS's octant PIVs)")
+    say("hierarchical 8-brick continuum (the DNS's octant PIVs)")
     hier = dem_multiscale.solve_continuum(up, 8, hcfg, comm, out / HIERARCHICAL, final / "dem")
     t_hier = time.perf_counter() - t
     t = time.perf_counter()
-    log.info("semi-concurrent 8-brick continuum: a live %s cell of %d spheres per brick",
+    say("semi-concurrent 8-brick continuum: a live %s cell of %d spheres per brick",
              cfg.engine, cfg.cell_particles)
     semi, field = solve_semi(up, cfg, comm, out / SEMI)
     t_semi = time.perf_counter() - t
@@ -429,7 +458,7 @@ def run(out: str | Path, cfg: SemiConcurrentConfig = SemiConcurrentConfig(), com
         variants[name] = {**_relative(done.records, direct), "wall_time_s": s["wall_time_s"],
                           "steps": s["steps"], "newton_iterations": s["newton_iterations"],
                           "step_cuts": s["step_cuts"]}
-        log.info("%s: relative L2 difference q %.4f, eps_v %.4f against the DNS", name,
+        say("%s: relative L2 difference q %.4f, eps_v %.4f against the DNS", name,
                  variants[name]["relative_l2_q"], variants[name]["relative_l2_eps_v"])
     sf = np.array([c["solid_fraction"] for c in states.values()])
     pc = np.array([c["p"] for c in states.values()])
