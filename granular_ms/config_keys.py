@@ -171,6 +171,7 @@ PROVIDERS = {
         Key("seed", Integer(ge=0, le=2**32 - 1), 0, "seed of the packings (each cell's is (seed, element id))"),
         Key("compaction_friction", Real(ge=0.0, le=1.0), 0.0,
             "particle friction while a cell is compacted to its first mean stress (0: the densest packing)"),
+        Key("inertial_number", Real(gt=0.0, le=1e-2), 1e-3, "inertial number of the cells' deviatoric drive"),
         Key("strain_measure", Choice(("log", "small")), "log",
             "the cells' increments: their own logarithmic ones, or the small-strain continuum's (F = I + ε)"),
         Key("beta_window", Integer(ge=1, le=50), 1, "increments a cell's β is taken over (its last ones)"),

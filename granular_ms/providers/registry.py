@@ -67,8 +67,8 @@ def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVFi
 
 def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=None, region_max=None,
           threshold=None, particles: int = 300, d50: float = 1e-3, seed: int = 0,
-          compaction_friction: float = 0.0, strain_measure: str = "log", beta_window: int = 1,
-          max_halvings: int = 3) -> PIVField:
+          compaction_friction: float = 0.0, inertial_number: float = 1e-3, strain_measure: str = "log",
+          beta_window: int = 1, max_halvings: int = 3) -> PIVField:
     from granular_ms.providers.live_cells import LiveCellField
     from granular_ms.semiconcurrent.engines import ENGINES, cell_maker
     from granular_ms.semiconcurrent.hot import HotElements
@@ -76,7 +76,8 @@ def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=
     if engine not in ENGINES:
         raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin' or 'lammps'")
     make_cell = cell_maker(engine, particles=int(particles), d50=float(d50), seed=int(seed),
-                           compaction_friction=float(compaction_friction), strain_measure=strain_measure,
+                           compaction_friction=float(compaction_friction),
+                           inertial_number=float(inertial_number), strain_measure=strain_measure,
                            beta_window=int(beta_window))
 
     region = None if region_min is None else [region_min, region_max]

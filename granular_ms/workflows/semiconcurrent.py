@@ -19,7 +19,10 @@
    consolidated frictionless too, but between walls, from a lattice, at a higher rate: its core
    ends at a solid fraction of 0.636 (seed 0), which a periodic cell compacted frictionless
    overshoots (0.643 on average over the 8 cells) and a friction of 0.02 matches (0.637 over
-   the 8 cells of seed 1). A denser cell peaks higher and dilates sooner.
+   the 8 cells of seed 1). A denser cell peaks higher and dilates sooner. The cells work in
+   the continuum's small-strain measure (``strain_measure = "small"``,
+   :class:`~granular_ms.semiconcurrent.measure.SmallStrainCell`), the DNS's too, and answer β
+   over their last ``beta_window`` increments (:class:`~granular_ms.semiconcurrent.measure.WindowedCell`).
    Until a cell has answered (the first step) a brick has the fallback μ = ``first_step_mu``,
    β = 0: the first step of 0.001 axial strain is elastic, as the DNS's is.
 
@@ -65,8 +68,6 @@ SEMI = "semi_concurrent"
 #: Distance from the walls (in median diameters) of the DNS's core whose solid fraction the
 #: cells are compared with.
 CORE_MARGIN = 2.0
-#: The inertial number the ``live`` provider drives its cells at.
-DEFAULT_CELL_INERTIAL = 1e-3
 CELL_COLUMNS = ("element", "increment", "x", "y", "z", "eps_s", "eps_v", "mu", "beta", "p", "q")
 
 
@@ -250,6 +251,7 @@ def run_config(up, cfg: SemiConcurrentConfig) -> dict:
     data["provider"] = {"name": "live", "engine": cfg.engine, "hot": "all",
                         "particles": int(cfg.cell_particles), "d50": cfg.d50, "seed": int(cfg.seed),
                         "compaction_friction": float(cfg.compaction_friction),
+                        "inertial_number": float(cfg.cell_inertial_number),
                         "strain_measure": cfg.strain_measure, "beta_window": int(cfg.beta_window),
                         "fallback": _fallback(cfg)}
     return data
@@ -266,11 +268,7 @@ def solve_semi(up, cfg: SemiConcurrentConfig, comm, out_dir: Path):
     from granular_ms.multiscale import run_continuum
 
     data = run_config(up, cfg)
-    header = _TOML_HEADER
-    if cfg.cell_inertial_number != DEFAULT_CELL_INERTIAL:
-        header += (f"\nThe demo drove its cells at inertial number {cfg.cell_inertial_number:g}; "
-                   f"the provider drives them at {DEFAULT_CELL_INERTIAL:g}.")
-    text = tomlfile.dumps(data, header)
+    text = tomlfile.dumps(data, _TOML_HEADER)
 
     def write():
         out_dir.mkdir(parents=True, exist_ok=True)
