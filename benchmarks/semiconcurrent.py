@@ -97,12 +97,11 @@ def engines(states: dict, increments: int) -> dict:
     n = len(state["radius"])
     out = {"builtin": drive(builtin_cell(state), n, increments,
                             lambda a: a.info["drive_steps"] + a.info["relax_steps"])}
-    try:
-        from granular_ms.semiconcurrent.lammps_cell import lammps_available
+    import importlib.util
 
-        ok, why = lammps_available()
-    except ImportError as exc:
-        ok, why = False, str(exc)
+    # (not lammps_available(): its test instance opens on COMM_WORLD, and only rank 0 is here)
+    ok = importlib.util.find_spec("lammps") is not None
+    why = "the lammps Python module is not installed (scripts/setup installs python3-lammps)"
     if ok:
         twin = lammps_twin(state)
         out["lammps"] = drive(twin, n, increments, lambda a: a.info["steps"])
@@ -187,12 +186,11 @@ def main(argv=None) -> dict:
 
     # the farm on rank 0 alone, then on every rank
     one = farm_time(states, args.cells, args.increments, MPI.COMM_SELF) if root else 0.0
-    comm.Barrier()
+    one = comm.bcast(one)
     farm = {"1": {"wall_s": one}}
     if comm.size > 1:
         many = farm_time(states, args.cells, args.increments, comm)
         farm[str(comm.size)] = {"wall_s": many}
-    one = comm.bcast(one)
     for ranks, f in farm.items():
         n = int(ranks)
         f["cell_steps_per_s_per_core"] = args.cells * args.increments / f["wall_s"] / n
