@@ -80,6 +80,19 @@ def test_builtin_cells_restarted_from_the_checkpoint_go_on_bit_for_bit(shared_tm
     assert np.all((mu > 0.3) & (mu < 1.5))
 
 
+@pytest.mark.mpi
+def test_cells_in_the_small_strain_measure_with_a_beta_window_go_on_bit_for_bit(shared_tmp):
+    # the wrappers (semiconcurrent/measure.py) keep state of their own: the cell's strain in
+    # the continuum's measure, the window's last increments; both are written beside the cell
+    from granular_ms.semiconcurrent.engines import cell_loader, cell_maker
+
+    options = {"strain_measure": "small", "beta_window": 3}
+    make = cell_maker("builtin", particles=60, seed=5, **options)
+    check_restart(make, cell_loader("builtin", **options), shared_tmp / "wrapped")
+    names = {p.name for p in (shared_tmp / "wrapped" / "step_000002").iterdir()}
+    assert {"cell_000000.small_strain.json", "cell_000000.beta_window.json"} <= names
+
+
 AVAILABLE, WHY = lammps_available()
 
 

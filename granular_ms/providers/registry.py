@@ -67,11 +67,13 @@ def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVFi
 
 def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=None, region_max=None,
           threshold=None, particles: int = 300, d50: float = 1e-3, seed: int = 0,
-          max_halvings: int = 3, ranks_per_cell: int = 1, checkpoint=None) -> PIVField:
+          compaction_friction: float = 0.0, inertial_number: float = 1e-3, strain_measure: str = "log",
+          beta_window: int = 1, max_halvings: int = 3, ranks_per_cell: int = 1, checkpoint=None) -> PIVField:
     from granular_ms.providers.live_cells import LiveCellField
+    from granular_ms.semiconcurrent.engines import ENGINES, cell_loader, cell_maker
     from granular_ms.semiconcurrent.hot import HotElements
 
-    if engine not in ("builtin", "lammps"):
+    if engine not in ENGINES:
         raise ValueError(f"provider 'live': engine = {engine!r}; expected 'builtin' or 'lammps'")
     if isinstance(ranks_per_cell, bool) or int(ranks_per_cell) != ranks_per_cell or ranks_per_cell < 1:
         raise ValueError(f"provider 'live': ranks_per_cell = {ranks_per_cell!r}; expected an integer >= 1")
@@ -79,31 +81,11 @@ def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=
         raise ValueError(f"provider 'live': ranks_per_cell = {ranks_per_cell} needs engine = 'lammps' "
                          "(a built-in cell runs on one rank)")
 
-    def make_cell(element_id: int, mean_stress: float, comm=None):
-        if engine == "lammps":
-            import numpy as np
-
-            from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
-
-            settings = LammpsCellSettings(n_particles=int(particles), mean_stress=mean_stress, d50=float(d50))
-            # one seed per (seed, element): the same cell on any rank count
-            cell_seed = int(np.random.SeedSequence([int(seed), element_id]).generate_state(1)[0])
-            return LammpsCell(settings, seed=cell_seed, comm=comm)
-        from granular_ms.semiconcurrent.dem_cell import DemGrainCell
-
-        return DemGrainCell.prepared(element_id, mean_stress, particles=int(particles), d50=float(d50),
-                                     seed=int(seed))
-
-    if engine == "lammps":
-        def load_cell(path, comm=None):
-            from granular_ms.semiconcurrent.lammps_cell import LammpsCell
-
-            return LammpsCell.load(path, comm=comm)
-    else:
-        def load_cell(path):
-            from granular_ms.semiconcurrent.dem_cell import DemGrainCell
-
-            return DemGrainCell.load(path)
+    options = {"strain_measure": strain_measure, "beta_window": int(beta_window)}
+    make_cell = cell_maker(engine, particles=int(particles), d50=float(d50), seed=int(seed),
+                           compaction_friction=float(compaction_friction),
+                           inertial_number=float(inertial_number), **options)
+    load_cell = cell_loader(engine, **options)
 
     region = None if region_min is None else [region_min, region_max]
     return LiveCellField(make_cell, from_config(fallback), HotElements(hot, region, threshold),
