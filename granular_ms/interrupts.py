@@ -6,10 +6,14 @@ is discarded. Inside :func:`deferred` the signal only sets a flag, and the inter
 at the next :func:`check` or when the block ends: an exception raised while a compiled kernel
 holds the interpreter comes out as chains of ``SystemError``, and one raised while a file is
 being zipped leaves a broken file object behind, so the DEM runs inside :func:`deferred` and
-checks between its compiled blocks. An interrupt while a module is being imported is raised
-once the import is over: numpy, for one, turns an exception raised while its C extension loads
-into an ``ImportError`` with a traceback (the command line imports its commands, MPI and dolfinx
-at start-up or on first use).
+checks between its compiled blocks. An interrupt is also raised a moment later when it comes
+where the code around would turn it into something else (:data:`_HELD_IN`): while a module is
+imported (numpy makes an ``ImportError`` with a traceback of an exception raised while its C
+extension loads; the command line imports its commands, MPI and dolfinx at start-up or on first
+use), while a ``__repr__`` runs (pybind11 makes it the ``TypeError`` of a call whose arguments
+match no overload, with their reprs in the message, and dolfinx 0.5 catches that to try the
+next overload: creating a mesh, a function space or a boundary condition lost the interrupt),
+or a ``__del__`` (Python reports it as ignored).
 
 Foreign code that would replace the SIGINT handler runs inside :func:`kept`: gmsh's Python
 module sets SIGINT to the default action (gmsh 4.8, Debian 12: when it is imported; gmsh 4.13,
@@ -63,10 +67,18 @@ while os.read(0, 64):
 """
 
 
-def _importing(frame) -> bool:
-    """True while a module is being imported (importlib's machinery is on the stack)."""
+#: Functions inside which an interrupt is not raised but sent again a moment later (see the
+#: module docstring); numpy's arrays are represented by ``_array_repr_implementation``.
+_HELD_IN = frozenset({"__repr__", "__str__", "__del__", "_array_repr_implementation",
+                      "_array_str_implementation"})
+
+
+def _held_here(frame) -> bool:
+    """True while a module is imported (importlib's machinery is on the stack) or a function of
+    :data:`_HELD_IN` runs."""
     while frame is not None:
-        if frame.f_code.co_filename.startswith("<frozen importlib._bootstrap"):
+        code = frame.f_code
+        if code.co_name in _HELD_IN or code.co_filename.startswith("<frozen importlib._bootstrap"):
             return True
         frame = frame.f_back
     return False
@@ -79,7 +91,7 @@ def _handler(signum, frame):
     if _depth:
         _pending = True
         return
-    if _importing(frame):  # the same signal again in a moment, until the import is over
+    if _held_here(frame):  # the same signal again in a moment, until that is over
         again = threading.Timer(0.05, _thread.interrupt_main, (signum,))
         again.daemon = True
         again.start()

@@ -85,6 +85,29 @@ def test_an_interrupt_during_an_import_comes_once_the_import_is_over(tmp_path, m
     assert sys.modules["slow_module_for_interrupts"].COMPLETE
 
 
+def test_an_interrupt_in_a_repr_comes_once_the_repr_is_over():
+    # pybind11 turns it into the TypeError of a call whose arguments match no overload, and
+    # dolfinx 0.5 catches that to try the next one
+    class Slow:
+        sent = []
+
+        def __repr__(self):
+            if not self.sent:  # once: pytest shows the object again when the test fails
+                self.sent.append(True)
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.2)
+            return "slow"
+
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.installed():
+            try:
+                text = repr(Slow())
+            except KeyboardInterrupt:
+                pytest.fail("the interrupt came inside the repr")
+            assert text == "slow"
+            _wait_for_interrupt()
+
+
 def _read(fd: int, until: bytes | None, seconds: float = 10.0) -> bytes:
     """What arrives on ``fd`` until ``until`` is in it, or until end of file (``until`` None)."""
     data, t0 = b"", time.monotonic()
