@@ -114,27 +114,38 @@ def _checked(make, args):
         raise InputError(str(exc)) from None
 
 
-def dem_demo(args) -> dict:
-    """The DEM demo into ``args.out``, written as a unit; returns its summary."""
+def _with_dem_cache(args, make_config, run) -> dict:
+    """A demo whose DNS is cached in ``OUT/dem``, into ``args.out`` written as a unit: the new
+    result starts from the cache; returns the summary ``run(stage, cfg, comm, final=OUT)``
+    gives."""
     from mpi4py import MPI
 
     from granular_ms.staging import staged
-    from granular_ms.workflows import dem_multiscale
 
     comm = MPI.COMM_WORLD
-    cfg = _checked(dem_config, args)
-    # the DEM run in OUT/dem is a cache: the new result starts from it
+    cfg = _checked(make_config, args)
     with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
-        return dem_multiscale.run(stage, cfg, comm, final=args.out)
+        return run(stage, cfg, comm, final=args.out)
+
+
+def _reported(summary: dict, report, out) -> int:
+    """Status 0, ``report(summary, out)`` printed by rank 0."""
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0:
+        report(summary, out)
+    return 0
+
+
+def dem_demo(args) -> dict:
+    """The DEM demo into ``args.out``, written as a unit; returns its summary."""
+    from granular_ms.workflows import dem_multiscale
+
+    return _with_dem_cache(args, dem_config, dem_multiscale.run)
 
 
 def run_dem(args) -> int:
-    from mpi4py import MPI
-
-    summary = dem_demo(args)
-    if MPI.COMM_WORLD.rank == 0:
-        report_dem(summary, args.out)
-    return 0
+    return _reported(dem_demo(args), report_dem, args.out)
 
 
 #: The options of the semi-concurrent demo: the DNS's (as the DEM demo's) and the live cells'.
@@ -197,24 +208,13 @@ def report_semi(summary: dict, out) -> None:
 
 def semi_demo(args) -> dict:
     """The semi-concurrent demo into ``args.out``, written as a unit; returns its summary."""
-    from mpi4py import MPI
-
-    from granular_ms.staging import staged
     from granular_ms.workflows import semiconcurrent
 
-    comm = MPI.COMM_WORLD
-    cfg = _checked(semi_config, args)
-    with staged(args.out, comm=comm, carry=(DEM_CACHE,)) as stage:
-        return semiconcurrent.run(stage, cfg, comm, final=args.out)
+    return _with_dem_cache(args, semi_config, semiconcurrent.run)
 
 
 def run_semi(args) -> int:
-    from mpi4py import MPI
-
-    summary = semi_demo(args)
-    if MPI.COMM_WORLD.rank == 0:
-        report_semi(summary, args.out)
-    return 0
+    return _reported(semi_demo(args), report_semi, args.out)
 
 
 #: The options of the experiment demo: fields of
@@ -317,12 +317,7 @@ def experiment_demo(args) -> dict:
 
 
 def run_experiment(args) -> int:
-    from mpi4py import MPI
-
-    summary = experiment_demo(args)
-    if MPI.COMM_WORLD.rank == 0:
-        report_experiment(summary, args.out)
-    return 0
+    return _reported(experiment_demo(args), report_experiment, args.out)
 
 
 def _data_moved(summary: dict, stage, out, comm) -> dict:
