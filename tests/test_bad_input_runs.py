@@ -232,8 +232,14 @@ def test_triaxial_rerun_with_fewer_outputs_leaves_no_stale_files(work):
     assert_no_leftovers(work / "triaxial")
 
 
+#: Load steps of the run that is interrupted in the middle: long enough for an idle machine too
+#: (40 steps are solved in 1.6 s there, and an interrupt sent when the field file appears may
+#: then come after the ranks have agreed on success: the new result rightly replaces the old).
+INTERRUPTED_STEPS = 400
+
+
 def _interrupted_triaxial(work, ranks):
-    _config(work, "long.toml", size=0.002, steps=40, axial_strain=0.03)
+    _config(work, "long.toml", size=0.002, steps=INTERRUPTED_STEPS, axial_strain=0.03)
     out = work / "triaxial"
     before = tree_digest(out)
     res = run_cli(["triaxial", "long.toml", "--out", "triaxial"], cwd=work, ranks=ranks,
