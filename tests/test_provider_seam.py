@@ -117,7 +117,10 @@ def test_offline_providers_run_unchanged():
             results.append([r.q for r in solver.run()])
         finally:
             solver.close()
-    assert results[0] == pytest.approx(results[1], rel=1e-12)  # (MUMPS on 2 ranks: not bitwise)
+    if MPI.COMM_WORLD.size == 1:
+        assert results[0] == results[1]  # the same solve, bit for bit
+    else:  # MUMPS on several ranks is not bitwise: the same to the Newton tolerance
+        assert results[0] == pytest.approx(results[1], rel=SolverOptions().rtol)
     assert results[0][-1] == pytest.approx(200e3, rel=5e-3)
 
 
