@@ -590,11 +590,10 @@ def test_sys_exit_inside_a_command_is_read_as_python_reads_it(capsys, status, co
 
 @pytest.mark.mpi
 def test_a_status_without_a_message_on_several_ranks_is_still_reported(capsys):
+    # the last rank fails without a word; on one rank (the serial pass) that is rank 0 itself
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
-    if comm.size < 2:
-        pytest.skip("needs several ranks")
     assert cli.guarded("triaxial", lambda: 4 if comm.rank == comm.size - 1 else 0, comm=comm) == 4
     err = capsys.readouterr().err
     assert err == ("granular-ms: failed with status 4 and no message\n" if comm.rank == 0 else "")

@@ -51,8 +51,6 @@ def drive(cell, n=2):
 def test_a_cell_loaded_from_its_checkpoint_goes_on_bit_for_bit(tmp_path, damping):
     from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
 
-    if COMM.size > 1:
-        pytest.skip("serial")
     with LammpsCell(LammpsCellSettings(n_particles=60, mean_stress=P, pair_damping=damping), seed=4) as cell:
         drive(cell, 1)
         cell.save(tmp_path / "c.npz")

@@ -98,8 +98,6 @@ AVAILABLE, WHY = lammps_available()
 
 @pytest.mark.skipif(not AVAILABLE, reason=WHY)
 def test_lammps_cells_restarted_from_the_checkpoint_go_on_bit_for_bit(tmp_path):
-    if COMM.size > 1:
-        pytest.skip("serial: the cells live on COMM_SELF of rank 0 only in this test")
     from granular_ms.semiconcurrent.lammps_cell import LammpsCell, LammpsCellSettings
 
     def make(i, p):
@@ -135,8 +133,6 @@ xdmf = false
 
 def test_a_run_checkpoints_its_cells_in_its_output_directory(tmp_path):
     """``checkpoint = "cells"``: the set of the last accepted step in OUT/cells."""
-    if COMM.size > 1:
-        pytest.skip("serial (the command runs in its own process)")
     from cli_cases import assert_success, run_cli
 
     (tmp_path / "live.toml").write_text(RUN)
