@@ -108,6 +108,21 @@ def cell_widths(h):
     return w
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def nearest_branch(s, h, i, j):
+    """Branch vector (m) from sphere ``i`` to the nearest periodic image of ``j``: the
+    difference of their fractional coordinates ``s`` wrapped into [-1/2, 1/2), mapped by ``h``."""
+    u0 = s[j, 0] - s[i, 0]
+    u1 = s[j, 1] - s[i, 1]
+    u2 = s[j, 2] - s[i, 2]
+    u0 -= math.floor(u0 + 0.5)
+    u1 -= math.floor(u1 + 0.5)
+    u2 -= math.floor(u2 + 0.5)
+    return (h[0, 0] * u0 + h[0, 1] * u1 + h[0, 2] * u2,
+            h[1, 0] * u0 + h[1, 1] * u1 + h[1, 2] * u2,
+            h[2, 0] * u0 + h[2, 1] * u1 + h[2, 2] * u2)
+
+
 @njit(cache=True, error_model="numpy")
 def _offsets(nc):
     """Distinct bin offsets along an axis of ``nc`` bins (each neighbour bin once, periodic)."""
@@ -141,15 +156,7 @@ def _sweep(fill, s, h, radius, skin, cell, start, members, nb, per_i, put, pair_
                         j = members[m]
                         if j <= i:
                             continue
-                        u0 = s[j, 0] - s[i, 0]
-                        u1 = s[j, 1] - s[i, 1]
-                        u2 = s[j, 2] - s[i, 2]
-                        u0 -= math.floor(u0 + 0.5)
-                        u1 -= math.floor(u1 + 0.5)
-                        u2 -= math.floor(u2 + 0.5)
-                        d0 = h[0, 0] * u0 + h[0, 1] * u1 + h[0, 2] * u2
-                        d1 = h[1, 0] * u0 + h[1, 1] * u1 + h[1, 2] * u2
-                        d2 = h[2, 0] * u0 + h[2, 1] * u1 + h[2, 2] * u2
+                        d0, d1, d2 = nearest_branch(s, h, i, j)
                         cut = ri + radius[j]
                         if d0 * d0 + d1 * d1 + d2 * d2 < cut * cut:
                             if fill:
@@ -245,15 +252,7 @@ def periodic_forces(dt_spring, s, h, L, vel, omega, radius, mass, pair_i, pair_j
     for p in range(pair_i.shape[0]):
         i = pair_i[p]
         j = pair_j[p]
-        u0 = s[j, 0] - s[i, 0]
-        u1 = s[j, 1] - s[i, 1]
-        u2 = s[j, 2] - s[i, 2]
-        u0 -= math.floor(u0 + 0.5)
-        u1 -= math.floor(u1 + 0.5)
-        u2 -= math.floor(u2 + 0.5)
-        d0 = h[0, 0] * u0 + h[0, 1] * u1 + h[0, 2] * u2
-        d1 = h[1, 0] * u0 + h[1, 1] * u1 + h[1, 2] * u2
-        d2 = h[2, 0] * u0 + h[2, 1] * u1 + h[2, 2] * u2
+        d0, d1, d2 = nearest_branch(s, h, i, j)
         pair_branch[p, 0] = d0
         pair_branch[p, 1] = d1
         pair_branch[p, 2] = d2
