@@ -51,6 +51,15 @@ N_COUNTERS = 2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def contact_constants(prm):
+    """``(k_n, k_t, μ, cn_fac, ct_fac)`` of the parameter vector ``prm``, in the form
+    :func:`pair_contact` takes them (``cn_fac = 2 ζ_n sqrt(k_n)``, ``ct_fac = 2 ζ_t sqrt(k_t)``)."""
+    kn = prm[P_KN]
+    kt = prm[P_KT]
+    return kn, kt, prm[P_MU], 2.0 * prm[P_ZN] * math.sqrt(kn), 2.0 * prm[P_ZT] * math.sqrt(kt)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def pair_contact(dt_spring, p, i, j, d0, d1, d2, e0, e1, e2, vel, omega, radius, mass, spring,
                  pair_force, force, torque, kn, kt, mu, cn_fac, ct_fac):
     """The contact law of one sphere pair ``p = (i, j)``; returns True if they touch.
@@ -188,11 +197,7 @@ def compute_forces(dt_spring, pos, vel, omega, radius, mass, pair_i, pair_j, spr
     ``wall_nc`` (6,) contact counts per wall; updates ``spring`` (q, 3).
     """
     n = pos.shape[0]
-    kn = prm[P_KN]
-    kt = prm[P_KT]
-    mu = prm[P_MU]
-    cn_fac = 2.0 * prm[P_ZN] * math.sqrt(kn)
-    ct_fac = 2.0 * prm[P_ZT] * math.sqrt(kt)
+    kn, kt, mu, cn_fac, ct_fac = contact_constants(prm)
     for i in range(n):
         for a in range(3):
             force[i, a] = 0.0

@@ -52,8 +52,7 @@ from numba import njit
 
 from granular_ms.dem.neighbours import bin_members, carry_springs, sort_segments
 
-from granular_ms.dem.kernels import (P_ALPHA, P_DT, P_KN, P_KT, P_MU, P_SKIN, P_ZN, P_ZT, _local_damping,
-                                     pair_contact)
+from granular_ms.dem.kernels import P_ALPHA, P_DT, P_KN, P_SKIN, _local_damping, contact_constants, pair_contact
 
 # Servo vector slots.
 S_RATE_V = 0  #: current volumetric strain rate tr L (1/s)
@@ -235,11 +234,7 @@ def periodic_forces(dt_spring, s, h, L, vel, omega, radius, mass, pair_i, pair_j
     Returns ``(contacts, Σ |d|²)`` over the touching pairs.
     """
     n = s.shape[0]
-    kn = prm[P_KN]
-    kt = prm[P_KT]
-    mu = prm[P_MU]
-    cn_fac = 2.0 * prm[P_ZN] * math.sqrt(kn)
-    ct_fac = 2.0 * prm[P_ZT] * math.sqrt(kt)
+    kn, kt, mu, cn_fac, ct_fac = contact_constants(prm)
     for i in range(n):
         for a in range(3):
             force[i, a] = 0.0
