@@ -118,15 +118,14 @@ class SemiConcurrentConfig:
             raise ValueError(f"semi-concurrent: steps_per_stage must be >= 1, found {self.steps_per_stage}")
 
     def hierarchical(self):
-        """The DEM multiscale demo's settings of the DNS and of its 8-brick variant."""
+        """The DEM multiscale demo's settings of the DNS and of its 8-brick variant: every
+        field the two settings share, taken from these."""
+        import dataclasses
+
         from granular_ms.workflows.dem_multiscale import DemMultiscaleConfig
 
-        return DemMultiscaleConfig(particles=self.particles, confining=self.confining,
-                                   axial_strain=self.axial_strain, snapshot_spacing=self.snapshot_spacing,
-                                   seed=self.seed, inertial_number=self.inertial_number,
-                                   block_steps=self.block_steps, probe_strain=self.probe_strain,
-                                   cells=(8,), steps_per_stage=self.steps_per_stage,
-                                   linear_solver=self.linear_solver)
+        shared = {f.name for f in dataclasses.fields(DemMultiscaleConfig)} & {f.name for f in dataclasses.fields(self)}
+        return DemMultiscaleConfig(cells=(8,), **{name: getattr(self, name) for name in shared})
 
     @property
     def d50(self) -> float:
