@@ -182,3 +182,18 @@ def test_rough_platens():
     _, free = solve(cylinder("hexahedron"), loading=Loading(SIGMA_C, 0.004, 2))
     _, rough = solve(cylinder("hexahedron"), loading=loading)
     assert rough[-1].reaction < free[-1].reaction < 0  # a larger compressive platen force
+
+
+def test_a_rank_without_cells_takes_part():
+    """A mesh of one brick on every rank of COMM_WORLD: under mpirun -n 2 one rank owns no cell
+    and no point, and the run still gives the homogeneous answer (as a serial solve)."""
+    loading = Loading(SIGMA_C, 0.04, 6)
+    comm = MPI.COMM_WORLD
+    one_brick = meshes.box(comm, (D, D, H), (1, 1, 1))
+    solver, recs = solve(one_brick, loading=loading)
+    assert comm.allreduce(solver.points.n, op=MPI.SUM) == 8  # 2 × 2 × 2 Gauss points
+    assert recs[-1].q == pytest.approx(limit_deviator_triaxial(MU, SIGMA_C), rel=5e-3)
+    _, ser = solve(meshes.box(MPI.COMM_SELF, (D, D, H), (1, 1, 1)), loading=loading)
+    for a, b in zip(recs, ser):
+        assert a.q == pytest.approx(b.q, rel=1e-10, abs=1e-6)
+        assert a.eps_v == pytest.approx(b.eps_v, rel=1e-10, abs=1e-15)

@@ -47,12 +47,14 @@ class MaterialPoints:
         self.points_per_cell = len(weights)
         self._ref_points = ref_points
 
+        # shapes spelled out: a rank may own no cell at all (a mesh of fewer cells than ranks)
+        nc, nq = len(self.cells), self.points_per_cell
         x = ufl.SpatialCoordinate(mesh)
-        self.points = self._evaluate_once(x).reshape(-1, 3)
-        detj = self._evaluate_once(abs(ufl.JacobianDeterminant(mesh))).reshape(len(self.cells), -1)
+        self.points = self._evaluate_once(x).reshape(nc * nq, 3)
+        detj = self._evaluate_once(abs(ufl.JacobianDeterminant(mesh))).reshape(nc, nq)
         self.volumes = (detj * weights).reshape(-1)
         vol_cell = detj @ weights
-        centres = (np.einsum("cq,cqk->ck", detj * weights, self.points.reshape(len(self.cells), -1, 3))
+        centres = (np.einsum("cq,cqk->ck", detj * weights, self.points.reshape(nc, nq, 3))
                    / vol_cell[:, None])
         self.cell_centres = np.repeat(centres, self.points_per_cell, axis=0)
         self.n = len(self.volumes)
@@ -71,7 +73,7 @@ class MaterialPoints:
         key = id(u)
         if key not in self._strain_exprs:
             self._strain_exprs[key] = compat.expression(mandel_strain(u), self._ref_points)
-        return compat.evaluate(self._strain_exprs[key], self.mesh, self.cells).reshape(-1, 6)
+        return compat.evaluate(self._strain_exprs[key], self.mesh, self.cells).reshape(self.n, 6)
 
     def set_stress(self, sigma: np.ndarray) -> None:
         """Write σ ``(n, 6)`` into the stress function."""
