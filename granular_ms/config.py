@@ -120,6 +120,9 @@ def _live_provider(provider: dict, source: str, section: str) -> None:
             raise ConfigError(f"{where(source, section, key)}: missing (hot = {hot!r} needs it)")
     if hot == "region" and any(lo > hi for lo, hi in zip(provider["region_min"], provider["region_max"])):
         raise ConfigError(f"{where(source, section, 'region_max')}: below region_min")
+    if provider.get("pair_damping", "reference") != "reference" and provider.get("engine", "builtin") != "lammps":
+        raise ConfigError(f"{where(source, section, 'pair_damping')}: needs engine = \"lammps\" (the "
+                          "built-in cell damps every pair at the contact law's fraction of critical)")
     if provider.get("ranks_per_cell", 1) > 1 and provider.get("engine", "builtin") != "lammps":
         raise ConfigError(f"{where(source, section, 'ranks_per_cell')}: = {provider['ranks_per_cell']} needs "
                           "engine = \"lammps\" (a built-in cell runs on one rank)")

@@ -177,6 +177,10 @@ PROVIDERS = {
         Key("beta_window", Integer(ge=1, le=50), 1, "increments a cell's β is taken over (its last ones)"),
         Key("max_halvings", Integer(ge=0, le=10), 3,
             "how often a cell without equilibrium is driven again in halves before it keeps its last μ, β"),
+        Key("pair_damping", Choice(("reference", "pair")), "reference",
+            "engine = lammps: contact dashpots per unit effective mass of two d50 spheres "
+            "(gran/hooke/history), or every pair at the contact law's fraction of critical "
+            "(pair_style granular, as the built-in engine)"),
         Key("ranks_per_cell", Integer(ge=1, le=4096), 1,
             "engine = lammps: MPI ranks that run each cell together (the run's rank count must be a multiple)"),
         Key("checkpoint", Text(what="directory"), None,

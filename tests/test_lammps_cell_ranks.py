@@ -71,14 +71,21 @@ def test_ranks_per_cell_is_checked(tmp_path):
     path = tmp_path / f"run{COMM.rank}.toml"
     path.write_text(base.format(extra='engine = "lammps"\nranks_per_cell = 2'))
     assert config.load(path).provider["ranks_per_cell"] == 2
+    path.write_text(base.format(extra='engine = "lammps"\npair_damping = "pair"'))
+    assert config.load(path).provider["pair_damping"] == "pair"
     for extra, message in (('ranks_per_cell = 2', 'needs engine = "lammps"'),
-                           ('engine = "lammps"\nranks_per_cell = 0', "ranks_per_cell")):
+                           ('engine = "lammps"\nranks_per_cell = 0', "ranks_per_cell"),
+                           ('pair_damping = "pair"', 'pair_damping.*needs engine = "lammps"'),
+                           ('engine = "lammps"\npair_damping = "tsuji"', "pair_damping")):
         path.write_text(base.format(extra=extra))
         with pytest.raises(config.ConfigError, match=message):
             config.load(path)
     with pytest.raises(ValueError, match="needs engine = 'lammps'"):
         registry.from_config({"name": "live", "ranks_per_cell": 2, "fallback": {"name": "constant", "mu": 1.0,
                                                                                 "beta": 0.0}})
+    with pytest.raises(ValueError, match="pair_damping = 'pair' needs engine = 'lammps'"):
+        registry.from_config({"name": "live", "pair_damping": "pair", "fallback": {"name": "constant", "mu": 1.0,
+                                                                                  "beta": 0.0}})
     with pytest.raises(InputError, match="multiple"):
         Farm(lambda i, p: None, MPI.COMM_SELF, ranks_per_cell=2)
 

@@ -68,7 +68,8 @@ def _dic(analysis: str, frame: str = "specimen", drive: str = "global") -> PIVFi
 def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=None, region_max=None,
           threshold=None, particles: int = 300, d50: float = 1e-3, seed: int = 0,
           compaction_friction: float = 0.0, inertial_number: float = 1e-3, strain_measure: str = "log",
-          beta_window: int = 1, max_halvings: int = 3, ranks_per_cell: int = 1, checkpoint=None) -> PIVField:
+          beta_window: int = 1, max_halvings: int = 3, ranks_per_cell: int = 1, checkpoint=None,
+          pair_damping: str | None = None) -> PIVField:
     from granular_ms.providers.live_cells import LiveCellField
     from granular_ms.semiconcurrent.engines import ENGINES, cell_loader, cell_maker
     from granular_ms.semiconcurrent.hot import HotElements
@@ -81,10 +82,14 @@ def _live(fallback: dict, engine: str = "builtin", hot: str = "all", region_min=
         raise ValueError(f"provider 'live': ranks_per_cell = {ranks_per_cell} needs engine = 'lammps' "
                          "(a built-in cell runs on one rank)")
 
+    if pair_damping not in (None, "reference") and engine != "lammps":
+        raise ValueError(f"provider 'live': pair_damping = {pair_damping!r} needs engine = 'lammps'")
+
     options = {"strain_measure": strain_measure, "beta_window": int(beta_window)}
+    lammps = {"pair_damping": str(pair_damping)} if engine == "lammps" and pair_damping is not None else {}
     make_cell = cell_maker(engine, particles=int(particles), d50=float(d50), seed=int(seed),
                            compaction_friction=float(compaction_friction),
-                           inertial_number=float(inertial_number), **options)
+                           inertial_number=float(inertial_number), **options, **lammps)
     load_cell = cell_loader(engine, **options)
 
     region = None if region_min is None else [region_min, region_max]

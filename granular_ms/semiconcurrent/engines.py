@@ -30,12 +30,13 @@ def cell_seed(seed: int, element_id: int) -> int:
 
 def cell_maker(engine: str = "builtin", particles: int = 300, d50: float = 1e-3, seed: int = 0,
                inertial_number: float = 1e-3, compaction_friction: float = 0.0,
-               strain_measure: str = "log", beta_window: int = 1):
+               strain_measure: str = "log", beta_window: int = 1, pair_damping: str = "reference"):
     """``make_cell(element_id, mean_stress)`` of the engine (see the module docstring); with
     ``strain_measure = "small"`` the cell is driven and answers in the strain measure of a
     small-strain continuum (:class:`~granular_ms.semiconcurrent.measure.SmallStrainCell`); with
     ``beta_window`` > 1 it answers β over its last ``beta_window`` increments
-    (:class:`~granular_ms.semiconcurrent.measure.WindowedCell`)."""
+    (:class:`~granular_ms.semiconcurrent.measure.WindowedCell`). ``pair_damping``: the LAMMPS
+    cell's dashpots (:class:`~granular_ms.semiconcurrent.lammps_cell.LammpsCellSettings`)."""
     if engine not in ENGINES:
         raise ValueError(f"grain cell engine {engine!r}; expected one of {ENGINES}")
     if strain_measure not in STRAIN_MEASURES:
@@ -55,7 +56,7 @@ def cell_maker(engine: str = "builtin", particles: int = 300, d50: float = 1e-3,
 
         settings = LammpsCellSettings(n_particles=int(particles), mean_stress=mean_stress, d50=float(d50),
                                       generation_friction=float(compaction_friction),
-                                      inertial_number=float(inertial_number))
+                                      inertial_number=float(inertial_number), pair_damping=pair_damping)
         return LammpsCell(settings, seed=cell_seed(seed, element_id), comm=comm)
 
     make = make_builtin if engine == "builtin" else make_lammps
