@@ -88,13 +88,11 @@ DIRECT_COLUMNS = ("stage", "eps_a", "eps_s", "eps_v", "p", "q", "mu", "beta", "g
 
 
 @dataclass(frozen=True)
-class DemMultiscaleConfig:
-    """Settings of the DEM multiscale demo (SI units; stresses as magnitudes).
-
-    The DEM fields are those of :class:`granular_ms.dem.triaxial.TriaxialConfig` (particles,
-    confining, axial_strain, snapshot_spacing, seed, inertial_number, block_steps); the rest
-    set the upscaling and the continuum (see the module docstring).
-    """
+class DirectSimulationSettings:
+    """The direct simulation (DNS) of a demo that compares a multiscale model with it, and the
+    continuum's stepping (SI units; stresses as magnitudes). The DEM fields are those of
+    :class:`granular_ms.dem.triaxial.TriaxialConfig` (particles, confining, axial_strain,
+    snapshot_spacing, seed, inertial_number, block_steps, probe_strain)."""
 
     particles: int = 1800
     confining: float = 170e3
@@ -103,18 +101,44 @@ class DemMultiscaleConfig:
     seed: int = 0
     inertial_number: float = 1e-3
     block_steps: int = 1000
+    probe_strain: float = 1e-4
+    steps_per_stage: int = 1
+    linear_solver: str = "mumps"
+
+    #: The demo's name in messages.
+    label = "dem multiscale"
+
+    def __post_init__(self):
+        if int(self.steps_per_stage) < 1:
+            raise ValueError(f"{self.label}: steps_per_stage must be >= 1, found {self.steps_per_stage}")
+
+    def dem_config(self):
+        """The :class:`~granular_ms.dem.triaxial.TriaxialConfig` of the direct simulation."""
+        from granular_ms.dem.triaxial import TriaxialConfig
+
+        return TriaxialConfig(n_particles=self.particles, confining=self.confining,
+                              axial_strain=self.axial_strain, seed=self.seed,
+                              snapshot_spacing=self.snapshot_spacing,
+                              inertial_number=self.inertial_number, block_steps=self.block_steps,
+                              probe_strain=self.probe_strain)
+
+
+@dataclass(frozen=True)
+class DemMultiscaleConfig(DirectSimulationSettings):
+    """Settings of the DEM multiscale demo: the direct simulation's
+    (:class:`DirectSimulationSettings`), then the upscaling and the continuum (see the module
+    docstring)."""
+
     cells: tuple = CELLS
     elastic: str = "probe"
     elastic_fraction: float = 0.6
     elastic_range: str = "hold"
     smooth: int = 1
     drive: str = "local"
-    steps_per_stage: int = 1
-    linear_solver: str = "mumps"
     write_xdmf: bool = False
-    probe_strain: float = 1e-4
 
     def __post_init__(self):
+        super().__post_init__()
         cells = tuple(int(c) for c in self.cells)
         object.__setattr__(self, "cells", cells)
         if not cells or any(c not in CELL_SPECS for c in cells):
@@ -129,18 +153,6 @@ class DemMultiscaleConfig:
             raise ValueError(f"dem multiscale: elastic_fraction must lie in (0, 1), found {self.elastic_fraction}")
         if self.drive not in ("local", "global"):
             raise ValueError(f"dem multiscale: drive must be 'local' or 'global', found {self.drive!r}")
-        if int(self.steps_per_stage) < 1:
-            raise ValueError(f"dem multiscale: steps_per_stage must be >= 1, found {self.steps_per_stage}")
-
-    def dem_config(self):
-        """The :class:`~granular_ms.dem.triaxial.TriaxialConfig` of the direct simulation."""
-        from granular_ms.dem.triaxial import TriaxialConfig
-
-        return TriaxialConfig(n_particles=self.particles, confining=self.confining,
-                              axial_strain=self.axial_strain, seed=self.seed,
-                              snapshot_spacing=self.snapshot_spacing,
-                              inertial_number=self.inertial_number, block_steps=self.block_steps,
-                              probe_strain=self.probe_strain)
 
     def upscale_options(self, cells: int) -> UpscaleOptions:
         """The upscaling of variant ``cells`` (the ``dem`` provider's keys of its run.toml)."""

@@ -58,6 +58,7 @@ import numpy as np
 from granular_ms.providers.live_cells import LiveCellField
 from granular_ms.semiconcurrent.engines import ENGINES, STRAIN_MEASURES
 from granular_ms.workflows.compare import common_axis
+from granular_ms.workflows.dem_multiscale import DirectSimulationSettings
 from granular_ms.workflows.parallel import on_root
 from granular_ms.workflows.tables import write_table
 
@@ -72,23 +73,15 @@ CELL_COLUMNS = ("element", "increment", "x", "y", "z", "eps_s", "eps_v", "mu", "
 
 
 @dataclass(frozen=True)
-class SemiConcurrentConfig:
+class SemiConcurrentConfig(DirectSimulationSettings):
     """Settings of the semi-concurrent demo (SI units; stresses as magnitudes).
 
-    The DNS fields are those of :class:`~granular_ms.workflows.dem_multiscale.DemMultiscaleConfig`
+    The DNS fields are those of :class:`~granular_ms.workflows.dem_multiscale.DirectSimulationSettings`
     (``seed`` is the packing seed of the DNS and of the cells); ``engine``, ``cell_particles``,
     ``cell_inertial_number``, ``compaction_friction`` set the live cells; ``first_step_mu`` the bricks' friction before
     their cell has answered.
     """
 
-    particles: int = 1800
-    confining: float = 170e3
-    axial_strain: float = 0.2
-    snapshot_spacing: float = 0.001
-    seed: int = 0
-    inertial_number: float = 1e-3
-    block_steps: int = 1000
-    probe_strain: float = 1e-4
     engine: str = "builtin"
     cell_particles: int = 225
     cell_inertial_number: float = 1e-3
@@ -96,10 +89,11 @@ class SemiConcurrentConfig:
     strain_measure: str = "small"
     beta_window: int = 5
     first_step_mu: float = 1.5
-    steps_per_stage: int = 1
-    linear_solver: str = "mumps"
+
+    label = "semi-concurrent"
 
     def __post_init__(self):
+        super().__post_init__()
         if not 1 <= int(self.beta_window) <= 50:
             raise ValueError(f"semi-concurrent: beta_window must lie in 1..50, found {self.beta_window}")
         if self.strain_measure not in STRAIN_MEASURES:
@@ -114,17 +108,13 @@ class SemiConcurrentConfig:
         if not 0 < self.cell_inertial_number <= 1e-2:
             raise ValueError("semi-concurrent: cell_inertial_number must lie in (0, 0.01], found "
                              f"{self.cell_inertial_number}")
-        if int(self.steps_per_stage) < 1:
-            raise ValueError(f"semi-concurrent: steps_per_stage must be >= 1, found {self.steps_per_stage}")
 
     def hierarchical(self):
-        """The DEM multiscale demo's settings of the DNS and of its 8-brick variant: every
-        field the two settings share, taken from these."""
-        import dataclasses
-
+        """The DEM multiscale demo's settings of the DNS and of its 8-brick variant: the direct
+        simulation's settings are these."""
         from granular_ms.workflows.dem_multiscale import DemMultiscaleConfig
 
-        shared = {f.name for f in dataclasses.fields(DemMultiscaleConfig)} & {f.name for f in dataclasses.fields(self)}
+        shared = (f.name for f in dataclasses.fields(DirectSimulationSettings))
         return DemMultiscaleConfig(cells=(8,), **{name: getattr(self, name) for name in shared})
 
     @property
