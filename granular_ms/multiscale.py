@@ -43,7 +43,7 @@ class ContinuumRun:
 
 
 def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None, *,
-                  field=None, mesh=None, writer=None) -> ContinuumRun:
+                  field=None, mesh=None, writer=None, law=None) -> ContinuumRun:
     """The one run of the continuum: configuration → solver → run → summary → outputs, the
     solver closed whatever happens. ``granular-ms triaxial`` and both multiscale workflows
     call it.
@@ -51,7 +51,8 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     The PIV field and the mesh are built from ``config.provider`` and ``config.mesh`` unless
     given (``field``, ``mesh``: a :class:`~granular_ms.continuum.meshes.TaggedMesh`; the tables
     then only describe them in the summary). ``writer`` gets ``write(solver, step)`` after
-    every step, in place of ``fields.xdmf``. Writes ``curves.csv`` and ``summary.json`` (and
+    every step, in place of ``fields.xdmf``; ``law`` replaces the default Drucker–Prager
+    :class:`~granular_ms.continuum.law.MaterialLaw`. Writes ``curves.csv`` and ``summary.json`` (and
     ``fields.xdmf`` with ``config.write_xdmf``) to ``out_dir`` (default: the configuration's
     output directory; None there too: no files). Collective over ``comm``.
     """
@@ -66,7 +67,7 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     if checkpoint is not None and out is not None and not Path(checkpoint).is_absolute():
         field.checkpoint = out / checkpoint
     tagged = mesh if mesh is not None else _from_table(config, "mesh", lambda: meshes.from_config(comm, config.mesh))
-    solver = TriaxialSolver(tagged, config.material, config.loading, field, config.solver)
+    solver = TriaxialSolver(tagged, config.material, config.loading, field, config.solver, law=law)
     try:
         if comm.rank == 0:
             logger.info("triaxial: %d dofs on %d rank(s), %s, provider %r, linear solver %s",

@@ -64,6 +64,11 @@ class MaterialLaw:
         """The declared variables at ``n`` points before the first step (zeros by default)."""
         return {name: np.zeros((n, *shape)) for name, shape in self.state_variables.items()}
 
+    def bind(self, points: np.ndarray) -> None:
+        """Called once by the solver with the coordinates ``(n, 3)`` (m) of the rank's points,
+        in the order of every later call, before the first update; a law whose behaviour
+        depends on where a point lies (a band) reads them here. Nothing by default."""
+
     def update(self, state: Mapping[str, np.ndarray], deps: np.ndarray,
                params: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """New stress, tangent and declared variables for the increment ``deps`` (all points)."""

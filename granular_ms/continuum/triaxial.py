@@ -124,6 +124,7 @@ class TriaxialSolver:
         # exact for the stiffness of undistorted elements; 2×2×2 Gauss points on hexahedra
         self.points = MaterialPoints(mesh, max(2, 2 * (degree - 1)), self.law.tangent_size)
         self.num_dofs = self.V.dofmap.index_map.size_global * self.V.dofmap.index_map_bs
+        self.law.bind(self.points.points)
 
         n = self.points.n
         sc = loading.confining
