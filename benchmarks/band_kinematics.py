@@ -23,7 +23,8 @@ demo's map stage):
 - the model's mean accumulated ε_s over the measured band elements at ``--stage``, sampled at
   the nearest quadrature point (the demo's) and as the volume average over each DIC element.
 
-``--outside-mu MU`` gives the outside μ = MU (β = MU − μ_cv) from the localisation stage's end
+``--band-law slip`` gives the band's points the slip-plane law once the band forms (the
+demo's option). ``--outside-mu MU`` gives the outside μ = MU (β = MU − μ_cv) from the localisation stage's end
 on (linear over that stage), so that it does not yield. Writes ``band_kinematics.json``.
 """
 
@@ -67,10 +68,12 @@ def main(argv=None) -> dict | None:
     parser.add_argument("--stage", type=int, default=em.ExperimentConfig.map_stage)
     parser.add_argument("--from-stage", type=int, help="start (default: the stage before localisation)")
     parser.add_argument("--outside-mu", type=float, help="outside mu after the localisation stage")
+    parser.add_argument("--band-law", choices=em.BAND_LAWS, default=em.ExperimentConfig.band_law,
+                        help="the band points' law once the band forms (the demo's --band-law)")
     args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
     out = Path(args.out)
-    cfg = em.ExperimentConfig(data=args.data)
+    cfg = em.ExperimentConfig(data=args.data, band_law=args.band_law)
     data = Path(args.data) if args.data else out / "data"
     if args.data is None:
         on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True) or em.ensure_data(data, em.hostun_spec()),

@@ -244,3 +244,25 @@ def test_the_band_goes_on_along_its_plane_beyond_the_measured_region():
     assert np.array_equal(f.band_of(inside), nearest.band_of(inside))
     with pytest.raises(ValueError, match="extend"):
         _field(extend="sideways")
+
+
+def test_the_band_law_takes_the_band_points_and_plane_and_switches_on_with_the_band():
+    from granular_ms.settings import Material, SolverOptions
+    from granular_ms.workflows.experiment_multiscale import SlipOnceFormed, band_slip_law
+
+    c, band, point, normal = _dipping_band_elements()
+    f = _field(centres=c, in_band=band)  # split at stage 3: the band forms past γ = 0.02
+    law = band_slip_law(f, Material(2.6e6, 0.3), SolverOptions())
+    assert abs(law.normal @ normal) == pytest.approx(1.0, abs=1e-3)
+    law.bind(c)
+    assert np.array_equal(law.mask, band)
+    switch = SlipOnceFormed(f, f, law)
+    assert switch.drive == f.drive
+    assert not law.active
+    switch(_query(c, 0.015))
+    assert not law.active and not f.formed
+    mu, beta = switch(_query(c, 0.03))
+    assert law.active and f.formed
+    assert np.array_equal((mu, beta), f(_query(c, 0.03)))
+    with pytest.raises(ValueError, match="plane"):
+        band_slip_law(_field(), Material(2.6e6, 0.3), SolverOptions())

@@ -240,6 +240,9 @@ EXPERIMENT_OPTIONS = (
     Option("drive", choices=("sample", "measured-region"),
            help="PIV look-up by the accumulated gamma of the whole model or of the region the "
            "DIC measures"),
+    Option("band_law", choices=("slip", "drucker-prager"),
+           help="law of the band's points once it forms: plasticity on a slip plane of the DIC "
+           "band's fitted orientation, or Drucker-Prager like the rest"),
     Option("mu_cv", type=T.friction, help="impose mu_cv", unset="found by --mu-cv-rule"),
     Option("mu_cv_rule", choices=("stress-dilatancy", "elastic-end"),
            help="mu_cv from -q/p - beta of the homogeneous plastic stages, or -q/p at the end of "

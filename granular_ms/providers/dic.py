@@ -158,6 +158,7 @@ class DicField:
         object.__setattr__(self, "outside_flowing", flowing)
         object.__setattr__(self, "_knots", self._knot_gamma())
         object.__setattr__(self, "_steps", {})
+        object.__setattr__(self, "_formed", [False])
         if self.predict and self.drive != "global":
             raise ValueError(f"{name}: predict needs the global drive")
 
@@ -272,17 +273,33 @@ class DicField:
         previous = self._steps.get(int(query.stage) - 1)
         return g if previous is None else g + max(g - previous, 0.0)
 
+    @property
+    def plane(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The band's fitted mid-plane ``(point, unit normal, half-thickness)`` (m), or None
+        (:func:`granular_ms.dic.band.fit_plane`; only with ``extend="plane"``)."""
+        return self._plane
+
+    @property
+    def formed(self) -> bool:
+        """Whether the band had formed at the step of the last query: the step belongs to the
+        localisation stage or a later one (as the band curve's ``onset="jump"`` decides), so
+        a band law switches on with the band curve."""
+        return self._formed[0]
+
     def __call__(self, query: PointQuery) -> tuple[np.ndarray, np.ndarray]:
         localised = None
+        start = self._knots[int(self.split_stage) - 1]
         if self.predict:
             end = self._predicted(query)
             g = np.full(len(query.gamma), end)
             # a step belongs to the localisation stage when most of it lies past the stage's
             # start: its predicted midpoint, not its predicted end, which may overshoot the
             # peak stage's end on coarse steps
-            localised = 0.5 * (float(query.global_gamma) + end) > self._knots[int(self.split_stage) - 1]
+            localised = 0.5 * (float(query.global_gamma) + end) > start
+            self._formed[0] = bool(localised)
         else:
             g = driving_gamma(self, query)
+            self._formed[0] = bool(float(query.global_gamma) > start)
         band = self.band_of(query.points)
         beta = np.where(band, self.curve("beta_band", g, localised), self.curve("beta_outside", g))
         return beta + self.mu_cv, beta

@@ -64,6 +64,9 @@ MESHES = ("cylinder", "dic-bricks")
 DRIVES = ("measured-region", "sample")
 #: A model q below this fraction of the measured one at a stage is flagged.
 LOW_Q_FRACTION = 0.5
+#: The law of the band's points once the band forms: a slip plane on the DIC's band plane
+#: (:class:`granular_ms.continuum.plane_slip.BandSlip`), or Drucker–Prager like the rest.
+BAND_LAWS = ("slip", "drucker-prager")
 
 
 @dataclass(frozen=True)
@@ -97,10 +100,13 @@ class ExperimentConfig:
     map_stage: int = 7
     linear_solver: str = "mumps"
     size_check: bool = True
+    band_law: str = "drucker-prager"
 
     def __post_init__(self):
         if self.drive not in DRIVES:
             raise ValueError(f"experiment multiscale: drive must be one of {DRIVES}, found {self.drive!r}")
+        if self.band_law not in BAND_LAWS:
+            raise ValueError(f"experiment multiscale: band_law must be one of {BAND_LAWS}, found {self.band_law!r}")
         if self.mesh not in MESHES:
             raise ValueError(f"experiment multiscale: mesh must be one of {MESHES}, found {self.mesh!r}")
         if int(self.steps_per_stage) < 1:
@@ -265,6 +271,34 @@ class StageRecorder:
         return tensors.deviatoric_strain(eps), tensors.volumetric_strain(eps)
 
 
+class SlipOnceFormed:
+    """The PIV field that switches a band law's slip plane on with the band: after each query
+    of ``field`` (which may wrap ``dic``), ``law.active`` is whether ``dic`` (the
+    :class:`~granular_ms.providers.dic.DicField`) answered for a step of the localisation
+    stage or later. A step that is cut keeps its answer, so the switch holds over its halves."""
+
+    def __init__(self, field, dic, law):
+        self.field, self.dic, self.law = field, dic, law
+        self.drive = getattr(field, "drive", "global")
+
+    def __call__(self, query):
+        answer = self.field(query)
+        self.law.active = bool(self.dic.formed)
+        return answer
+
+
+def band_slip_law(dic, material, options):
+    """The :class:`~granular_ms.continuum.plane_slip.BandSlip` law of a DIC field: its band
+    points and the normal of the band's fitted plane."""
+    from granular_ms.continuum.plane_slip import BandSlip
+
+    if dic.plane is None:
+        raise ValueError("experiment multiscale: band_law 'slip' needs the band's fitted plane, and "
+                         "fewer than 3 columns of DIC elements cross the band")
+    return BandSlip(material.bulk_modulus, material.shear_modulus, dic.band_of, dic.plane[1],
+                    options.tangent, active=False)
+
+
 def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None:
     """Refuse a cylinder too large for the machine before meshing it (the specimen's size is
     known only once the data set is read); the same estimate on every rank."""
@@ -293,6 +327,7 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
 
     if field is None:
         field = DicField.from_analysis(a, predict=True)
+    dic = field
     if cfg.drive == "measured-region":
         field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
                                     0.5 * float(np.linalg.norm(a.grid.spacing)), comm)
@@ -313,15 +348,19 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
         mesh = {"kind": "cylinder", "diameter": a.specimen.diameter, "height": a.specimen.height,
                 "size": size, "cell": cfg.cell}
         tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell)
-    run_cfg = RunConfig(mesh=mesh, material=Material(c.shear_modulus, c.poisson), loading=loading,
-                        solver=SolverOptions(linear=cfg.linear_solver),
+    material, options = Material(c.shear_modulus, c.poisson), SolverOptions(linear=cfg.linear_solver)
+    law = None
+    if cfg.band_law == "slip":
+        law = band_slip_law(dic, material, options)
+        field = SlipOnceFormed(field, dic, law)
+    run_cfg = RunConfig(mesh=mesh, material=material, loading=loading, solver=options,
                         provider={"name": "dic", "drive": cfg.drive}, output_dir=out_dir,
                         write_xdmf=False, source="experiment multiscale")
     map_stage = min(int(cfg.map_stage), a.num_stages)
     if recorder is None:
         recorder = StageRecorder(map_stage * int(cfg.steps_per_stage), a.specimen.to_local(a.centres),
                                  a.grid.spacing)
-    done = run_continuum(run_cfg, comm, out_dir, field=field, mesh=tagged, writer=recorder)
+    done = run_continuum(run_cfg, comm, out_dir, field=field, mesh=tagged, writer=recorder, law=law)
     return done.records, done.summary, recorder
 
 
