@@ -22,7 +22,9 @@
    axial strains of consecutive DIC stages (the load curve's), PIVs from the ``dic`` provider
    (:class:`granular_ms.providers.dic.DicField`: continuous in the global γ, looked up at the
    predicted end of each step, homogeneous before the localisation stage, band / outside by
-   location from it on), on all ranks.
+   location from it on), on all ranks. ``band_law="slip"`` gives the band's points, from the
+   localisation stage on, plasticity on a slip plane of the DIC band's fitted orientation
+   (:class:`granular_ms.continuum.plane_slip.BandSlip`; docs/dic-calibration.md §8).
 4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
    DIC's average strain over its kept elements) and of the model (volume-average q; ε_s and
    ε_v of its average strain over the same elements, :class:`StageRecorder`), relative L2
