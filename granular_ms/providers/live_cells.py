@@ -13,6 +13,13 @@ elements) to ``checkpoint/step_<n>/``, ``n`` the count of accepted steps, and na
 ``checkpoint/latest.json`` (:meth:`~granular_ms.semiconcurrent.farm.Farm.save`).
 :meth:`LiveCellField.restore` makes a new field start from such a set: driven by the same
 queries, it answers what the field that wrote it answers next.
+
+**Restarts of the continuum** (:mod:`granular_ms.continuum.checkpoint`): the continuum's
+checkpoint keeps the field's count of accepted steps (:meth:`LiveCellField.restart_state`) and,
+once it is written, the field keeps that set besides the newer ones
+(:meth:`LiveCellField.checkpoint_written`): a run killed after the cells' save and before the
+continuum's restarts from the cells of the continuum's step, not from the latest set
+(:meth:`LiveCellField.resume`).
 """
 
 from __future__ import annotations
@@ -56,6 +63,8 @@ class LiveCellField:
         self.load_cell = load_cell
         self.ranks_per_cell = int(ranks_per_cell)
         self._restore_from: Path | None = None
+        self._restore_step: int | None = None  # the set to restore (None: the latest)
+        self.pinned: int | None = None  # the set a continuum checkpoint refers to
         self.hot = hot if hot is not None else HotElements()
         self.max_halvings = max_halvings
         self.farm: Farm | None = None
@@ -71,7 +80,7 @@ class LiveCellField:
             give_comm(self.fallback, self.comm)
             self.farm = Farm(self.make_cell, self.comm, self.max_halvings, self.ranks_per_cell)
             if self._restore_from is not None:
-                got = self.farm.restore(self._restore_from, self.load_cell)
+                got = self.farm.restore(self._restore_from, self.load_cell, self._restore_step)
                 self.commits = int(got["extra"].get("commits", got["step"]))
                 self.hot._latched = set(int(i) for i in got["extra"].get("latched", []))
         mu, beta = (np.array(a, dtype=float) for a in self.fallback(query))
@@ -110,7 +119,8 @@ class LiveCellField:
         self.commits += 1
         if self.checkpoint is not None and self.farm is not None:
             self.farm.save(self.checkpoint, self.commits,
-                           {"commits": self.commits, "latched": sorted(int(i) for i in self.hot._latched)})
+                           {"commits": self.commits, "latched": sorted(int(i) for i in self.hot._latched)},
+                           keep=self.pinned)
         notify(self.fallback, "commit")
 
     def restore(self, directory) -> None:
@@ -122,3 +132,41 @@ class LiveCellField:
 
     def rollback(self) -> None:
         notify(self.fallback, "rollback")
+
+    # ------------------------------------------------------------------ restarts of the continuum
+    def restart_state(self) -> dict:
+        """What a checkpoint of the continuum keeps of this field: its count of accepted steps,
+        which names the cells' set of that moment."""
+        if self.checkpoint is None:
+            raise InputError("provider 'live': a checkpointed run needs the cells' checkpoints "
+                             "([provider] checkpoint)")
+        return {"commits": int(self.commits)}
+
+    def checkpoint_written(self) -> None:
+        """A checkpoint of the continuum refers to the current set: keep it (collective, as
+        every call of the field), and no older one."""
+        self.pinned = int(self.commits)
+        rank = 0 if self.comm is None else self.comm.rank
+        if rank == 0 and self.checkpoint is not None and self.checkpoint.is_dir():
+            import shutil
+
+            keep = f"step_{self.pinned:06d}"
+            for old in self.checkpoint.glob("step_*"):
+                if old.is_dir() and old.name < keep:
+                    shutil.rmtree(old, ignore_errors=True)
+
+    def resume(self, state: dict) -> None:
+        """Start, at the first query, from the cells' set named by ``state`` (what
+        :meth:`restart_state` returned when the continuum's checkpoint was written)."""
+        commits = state.get("commits") if isinstance(state, dict) else None
+        if isinstance(commits, bool) or not isinstance(commits, int) or commits < 0:
+            raise InputError(f"provider 'live': the checkpoint's provider state {state!r} names no "
+                             "set of the cells")
+        if self.checkpoint is None:
+            raise InputError("provider 'live': restarting a checkpointed run needs the cells' "
+                             "checkpoints ([provider] checkpoint)")
+        self.restore(self.checkpoint)
+        self.commits = self.pinned = commits
+        self._restore_step = commits if commits > 0 else None
+        if commits == 0:  # no step accepted yet: the cells start anew
+            self._restore_from = None

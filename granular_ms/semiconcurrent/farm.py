@@ -168,10 +168,12 @@ class Farm:
                     "it keeps its last mu, beta", i, 2 ** self.max_halvings, answers[-1].info)
 
     # ------------------------------------------------------------------ checkpoints
-    def save(self, directory: str | os.PathLike, step: int, extra: dict | None = None) -> Path:
+    def save(self, directory: str | os.PathLike, step: int, extra: dict | None = None,
+             keep: int | None = None) -> Path:
         """Write every cell's accepted state and the farm's own (placement, costs, last answers,
         ``extra``) to ``directory/step_<step>/`` (collective), then name it in
-        ``directory/latest.json`` and remove the step directories before it: a run interrupted
+        ``directory/latest.json`` and remove the step directories before it, but the one of
+        step ``keep`` (the set a checkpoint of the continuum refers to): a run interrupted
         while writing keeps the previous complete set. Each cell is written by its ``save(path)``
         (``cell_<id>.npz``). Returns the step directory."""
         directory = Path(directory)
@@ -195,26 +197,30 @@ class Farm:
             atomic_write(where / "farm.json", lambda fh: fh.write(json.dumps(state, indent=1)), text=True)
             atomic_write(directory / "latest.json",
                          lambda fh: fh.write(json.dumps({"step": int(step), "directory": name})), text=True)
+            kept = {name} if keep is None else {name, f"step_{int(keep):06d}"}
             for old in directory.glob("step_*"):
-                if old.name != name and old.is_dir():
+                if old.name not in kept and old.is_dir():
                     shutil.rmtree(old, ignore_errors=True)
         self._barrier()
         return where
 
-    def restore(self, directory: str | os.PathLike, load_cell: Callable[..., GrainCell]) -> dict:
+    def restore(self, directory: str | os.PathLike, load_cell: Callable[..., GrainCell],
+                step: int | None = None) -> dict:
         """Take the cells and the farm's state from the last complete set in ``directory``
-        (written by :meth:`save`; collective). ``load_cell(path)`` (or ``load_cell(path,
+        (written by :meth:`save`; collective), or from the set of ``step``. ``load_cell(path)`` (or ``load_cell(path,
         comm=cell_comm)`` with ``ranks_per_cell`` > 1) reads one cell. On as many groups as the
         run that wrote it, every cell goes back to its group; otherwise the cells are placed
         again by cost, in id order. Returns ``(step, extra)`` of the set as a dict."""
         directory = Path(directory)
         state = None
         if self.rank == 0:
-            latest = json.loads((directory / "latest.json").read_text())
-            where = directory / latest["directory"]
-            state = {"latest": latest, "where": str(where),
-                     "farm": json.loads((where / "farm.json").read_text())}
+            try:
+                state = _read_set(directory, step)
+            except InputError as exc:
+                state = exc
         state = state if self.comm is None else self.comm.bcast(state, root=0)
+        if isinstance(state, Exception):
+            raise state
         farm = state["farm"]
         where = Path(state["where"])
         self.costs = {int(k): float(v) for k, v in farm["costs"].items()}
@@ -239,3 +245,26 @@ class Farm:
     def _barrier(self) -> None:
         if self.comm is not None:
             self.comm.Barrier()
+
+
+def _read_set(directory: Path, step: int | None) -> dict:
+    """The set :meth:`Farm.restore` reads (the latest, or that of ``step``), every file it
+    names checked to be there and readable: a missing or damaged one is an
+    :class:`~granular_ms.errors.InputError` naming it."""
+    from granular_ms.jsonfile import read_json
+
+    if step is None:
+        latest = read_json(directory / "latest.json", ("step", "directory"))
+    else:
+        latest = {"step": int(step), "directory": f"step_{int(step):06d}"}
+    where = directory / str(latest["directory"])
+    if not where.is_dir():
+        raise InputError(f"{where}: no such cell checkpoint set (the grain cells of step "
+                         f"{latest['step']})")
+    farm = read_json(where / "farm.json", ("groups", "owner", "costs", "load", "answers", "extra"))
+    for i in farm["owner"]:
+        if not str(i).isdigit():
+            raise InputError(f"{where / 'farm.json'}: element id {i!r} is not an integer")
+        if not (where / f"cell_{int(i):06d}.npz").is_file():
+            raise InputError(f"{where}: missing cell_{int(i):06d}.npz")
+    return {"latest": latest, "where": str(where), "farm": farm}
