@@ -60,6 +60,7 @@ class RunConfig:
     output_dir: Path
     write_xdmf: bool = True
     source: str = "<dict>"
+    checkpoint: bool = False
 
 
 def _mesh(table: Any, source: str) -> dict:
@@ -181,6 +182,7 @@ def from_dict(data: dict[str, Any], source: str = "<dict>") -> RunConfig:
         output_dir=Path(output["dir"]),
         write_xdmf=output["xdmf"],
         source=source,
+        checkpoint=output["checkpoint"],
     )
 
 

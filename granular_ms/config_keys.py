@@ -59,6 +59,10 @@ SOLVER = [
 OUTPUT = [
     Key("dir", Text(what="directory"), "out", "output directory (the command line's --out overrides it)"),
     Key("xdmf", Flag(), True, "write fields.xdmf (u, σ, ε_s, γ, μ, β per step)"),
+    Key("checkpoint", Flag(), False,
+        "write a checkpoint after every load step (`restart/` in the output directory, removed when the "
+        "run ends): an interrupted or failed run is kept next to it (`.NAME.partial`) and "
+        "`granular-ms triaxial --restart` continues it"),
 ]
 
 LENGTH = Real("m", gt=0.0, le=100.0)

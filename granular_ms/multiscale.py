@@ -43,7 +43,8 @@ class ContinuumRun:
 
 
 def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | None = None, *,
-                  field=None, mesh=None, writer=None) -> ContinuumRun:
+                  field=None, mesh=None, writer=None, checkpoint: bool | None = None,
+                  restart: bool = False) -> ContinuumRun:
     """The one run of the continuum: configuration → solver → run → summary → outputs, the
     solver closed whatever happens. ``granular-ms triaxial`` and both multiscale workflows
     call it.
@@ -54,6 +55,12 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     every step, in place of ``fields.xdmf``. Writes ``curves.csv`` and ``summary.json`` (and
     ``fields.xdmf`` with ``config.write_xdmf``) to ``out_dir`` (default: the configuration's
     output directory; None there too: no files). Collective over ``comm``.
+
+    ``checkpoint`` (default ``config.checkpoint``) writes a checkpoint after every load step in
+    ``out_dir/restart`` (:mod:`granular_ms.continuum.checkpoint`; removed once the run is
+    complete); ``restart`` continues the run checkpointed there, to the same results as the
+    uninterrupted run (a live provider's cells are then checkpointed too: in its
+    ``checkpoint`` directory, or ``restart/cells``).
     """
     out = Path(out_dir) if out_dir is not None else config.output_dir
     if out is not None:
@@ -65,6 +72,19 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     checkpoint = getattr(field, "checkpoint", None)  # the live provider's cells: in the output directory
     if checkpoint is not None and out is not None and not Path(checkpoint).is_absolute():
         field.checkpoint = out / checkpoint
+    checkpoints = None
+    if checkpoint is None:
+        checkpoint = config.checkpoint
+    if checkpoint or restart:
+        from granular_ms.continuum import checkpoint as ck
+
+        if out is None:
+            raise ConfigError(f"{config.source}: [output] checkpoint needs an output directory")
+        if callable(getattr(field, "restart_state", None)) and getattr(field, "checkpoint", False) is None:
+            field.checkpoint = out / ck.DIRECTORY / "cells"
+        checkpoints = ck.Checkpoints(out / ck.DIRECTORY, ck.config_digest(config), field, resume=restart)
+        if restart and not comm.bcast((out / ck.DIRECTORY / ck.LATEST).is_file() if comm.rank == 0 else None):
+            raise ck.RestartError(f"{out / ck.DIRECTORY / ck.LATEST}: no checkpoint to continue from")
     tagged = mesh if mesh is not None else _from_table(config, "mesh", lambda: meshes.from_config(comm, config.mesh))
     solver = TriaxialSolver(tagged, config.material, config.loading, field, config.solver)
     try:
@@ -75,14 +95,16 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
         try:
             if writer is None and config.write_xdmf and out is not None:
                 with output.FieldWriter(out / "fields.xdmf", tagged.mesh) as xdmf:
-                    solver.run(xdmf)
+                    if checkpoints is not None:
+                        xdmf = ck.CheckpointedFieldWriter(xdmf, checkpoints)
+                    solver.run(xdmf, checkpoints)
             else:
-                solver.run(writer)
+                solver.run(writer, checkpoints)
         except GranularMSError:
             raise
         except ValueError as exc:  # a value of the configuration (e.g. the provider's β) the model refuses
             raise ConfigError(f"{config.source}: {exc}") from exc
-        summary = summarise(solver, time.perf_counter() - t0)
+        summary = summarise(solver, time.perf_counter() - t0 if checkpoints is None else checkpoints.elapsed())
     finally:
         solver.close()
     summary["provider"] = config.provider
@@ -91,6 +113,8 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
     if out is not None:
         output.write_curves(out / "curves.csv", solver.records, comm)
         output.write_json(out / "summary.json", summary, comm)
+    if checkpoints is not None:
+        checkpoints.remove(comm)
     return ContinuumRun(summary, solver.records)
 
 

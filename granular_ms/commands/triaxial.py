@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from granular_ms.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 def load_config(path: str):
@@ -36,10 +39,24 @@ def run(args) -> int:
         check_size(cfg, comm.size, comm.bcast(available_memory_mb(), root=0))
     out = Path(args.out) if args.out else cfg.output_dir
     option = "--out" if args.out else f"{args.config}: [output] dir"
-    with staged(out, comm=comm, option=option, inputs=[args.config]) as stage:
-        from granular_ms.multiscale import run_continuum_triaxial  # dolfinx: only once --out is usable
+    checkpoint = cfg.checkpoint or args.restart
+    seed = None
+    if checkpoint:
+        from granular_ms.continuum import checkpoint as ck
+        from granular_ms.workflows.parallel import on_root
 
-        summary = run_continuum_triaxial(cfg, comm, out_dir=stage)
+        digest = ck.config_digest(cfg)
+        seed = on_root(comm, lambda: ck.plan(out, digest, comm.size, args.restart, option),
+                       f"checking {option} {out}")
+        if seed is not None and comm.rank == 0:
+            log.info("continuing the unfinished run in %s", seed)
+    # with checkpoints, a failed or interrupted run keeps its work next to `out`, to be continued
+    with staged(out, comm=comm, option=option, inputs=[args.config], seed=seed,
+                keep_partial=checkpoint) as stage:
+        from granular_ms.multiscale import run_continuum  # dolfinx: only once --out is usable
+
+        summary = run_continuum(cfg, comm, out_dir=stage, checkpoint=checkpoint,
+                                restart=seed is not None).summary
     if comm.rank == 0:
         print(f"peak q = {summary['peak_q']:.6g} Pa, final q = {summary['final_q']:.6g} Pa, "
               f"{summary['steps']} steps, {summary['newton_iterations']} Newton iterations, "
@@ -55,4 +72,8 @@ def register(sub) -> None:
     p.add_argument("--no-size-check", action="store_true",
                    help="run even when the estimated memory exceeds the available memory "
                    "(the estimate counts the mesh's dofs without building it)")
+    p.add_argument("--restart", action="store_true",
+                   help="continue the unfinished run of this configuration kept next to the output "
+                   "directory (.NAME.partial) after a failure or Ctrl-C; it writes a checkpoint after "
+                   "every load step ([output] checkpoint) and ends as the uninterrupted run")
     p.set_defaults(func=run)

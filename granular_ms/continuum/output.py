@@ -129,24 +129,44 @@ class FieldWriter:
         self.sigma = dolfinx.fem.Function(compat.function_space(mesh, "DG", 0, (3, 3)), name="stress")
         self.fields: dict[str, object] = {}  # made at the first write, from the solver's law
 
-    def _function(self, name: str, values: np.ndarray):
+    def _function(self, name: str, shape: tuple):
+        """The DG0 function of field ``name`` whose per-point values have shape ``shape``."""
         if name not in self.fields:
-            shape = values.shape[1:]
             if shape == (6,):  # a Mandel vector: a symmetric tensor
                 shape = (3, 3)
             self.fields[name] = dolfinx.fem.Function(compat.function_space(self.mesh, "DG", 0, shape), name=name)
         return self.fields[name]
 
     def write(self, solver, step: int) -> None:
+        self.write_values(self.values(solver), step)
+
+    def values(self, solver) -> dict[str, np.ndarray]:
+        """What :meth:`write_values` writes for the solver's current state: this rank's arrays
+        of the written functions, in their order (``u``, ``stress``, then the point fields),
+        with each point field's value shape as ``shape/<name>``."""
         pts = solver.points
         self.u1.interpolate(solver.u)
         self._set(self.sigma, pts.cell_means(tensors.from_mandel(solver.sigma).reshape(-1, 9)))
+        out = {"u": self.u1.x.array.copy(), "stress": self.sigma.x.array.copy()}
         for name, values in solver.point_fields().items():
             values = np.asarray(values, dtype=float)
-            f = self._function(name, values)
-            if values.shape[1:] == (6,):
+            shape = values.shape[1:]
+            f = self._function(name, shape)
+            if shape == (6,):
                 values = tensors.from_mandel(values).reshape(-1, 9)
             self._set(f, pts.cell_means(values.reshape(len(values), -1)))
+            out[name] = f.x.array.copy()
+            out[f"shape/{name}"] = np.array(shape, dtype=np.int64)
+        return out
+
+    def write_values(self, values: dict[str, np.ndarray], step: int) -> None:
+        """Write the functions of :meth:`values` at time ``step``."""
+        self.u1.x.array[:] = values["u"]
+        self.sigma.x.array[:] = values["stress"]
+        for name, array in values.items():
+            if name in ("u", "stress") or name.startswith("shape/"):
+                continue
+            self._function(name, tuple(int(d) for d in values[f"shape/{name}"])).x.array[:] = array
         t = float(step)
         with self._io("write"):
             self.xdmf.write_function(self.u1, t)

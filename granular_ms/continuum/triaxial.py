@@ -23,8 +23,10 @@ and, if it has them, its ``commit()`` and ``rollback()`` are called when a step 
 cut (:class:`~granular_ms.providers.base.LiveField`).
 
 A Newton iteration reassembles the Jacobian only where the tangent changed since the last
-assembly; the iterative linear solvers keep their preconditioner while it still serves
-(:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
+assembly; the iterative linear solvers keep their preconditioner within a load step while it
+still serves (:class:`~granular_ms.continuum.linear_solver.JacobianSolver`; every step starts
+with a new one, so that a run restarted from a checkpoint, :mod:`granular_ms.continuum.checkpoint`,
+solves as the uninterrupted run does) and stop once the linear
 residual is well below what the Newton test can see (:data:`LINEAR_FORCING`) or, after a
 step's first iteration, small against the iteration's residual (:data:`QUADRATIC_FORCING`).
 """
@@ -402,19 +404,29 @@ class TriaxialSolver:
         self.params = params
 
     # ------------------------------------------------------------------ the program
-    def run(self, writer=None) -> list[StepRecord]:
-        """Run all steps; ``writer`` (optional) gets ``write(solver, step)`` after each one."""
+    def run(self, writer=None, checkpoints=None) -> list[StepRecord]:
+        """Run all steps; ``writer`` (optional) gets ``write(solver, step)`` after each one.
+
+        ``checkpoints`` (a :class:`~granular_ms.continuum.checkpoint.Checkpoints`) writes a
+        checkpoint after every step and, resuming, starts from the last one: the steps before
+        it are not run again (a ``writer`` with ``replay(solver, step)`` then writes their
+        fields again)."""
         n_steps = self.loading.steps
         if self.loading.schedule is None:  # (−ε_a H) k / N, as always
             uz = -self.loading.axial_strain * self.height * np.arange(n_steps + 1) / n_steps
         else:
             uz = -self.loading.axial_strains() * self.height
-        self.records = [self.record(0)]
-        if writer is not None:
-            self.update_pivs(1)
-            writer.write(self, 0)
+        done = 0 if checkpoints is None else checkpoints.start(self)
+        if done == 0:
+            self.records = [self.record(0)]
+            if writer is not None:
+                self.update_pivs(1)
+                writer.write(self, 0)
+        elif callable(getattr(writer, "replay", None)):
+            writer.replay(self, done)
         t0 = time.perf_counter()
-        for k in range(1, n_steps + 1):
+        for k in range(done + 1, n_steps + 1):
+            self.linear.forget()  # a step's solves depend on the step alone (restarts are exact)
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
             self._advance(uz[k - 1], uz[k], 0, rec)
@@ -423,6 +435,8 @@ class TriaxialSolver:
             self.records.append(full)
             if writer is not None:
                 writer.write(self, k)
+            if checkpoints is not None:
+                checkpoints.save(self, k)
             if self.comm.rank == 0:
                 logger.info("step %d/%d: eps_a = %.4e, q = %.4e Pa, p = %.4e Pa, %d Newton iterations%s (%.1f s)",
                             k, n_steps, full.eps_a, full.q, full.p, full.newton_iterations,
