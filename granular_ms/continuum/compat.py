@@ -29,6 +29,14 @@ import ufl
 
 from granular_ms import interrupts
 
+# PT-Scotch, dolfinx's mesh partitioner on Debian, partitions with threads, and then differently
+# from call to call: the same mesh on the same ranks got one of several partitions, so that two
+# runs differed in round-off and a checkpoint's state did not fit the mesh of the run continuing
+# it (granular_ms.continuum.checkpoint). With one thread the partition is a function of the mesh
+# and the rank count (Scotch reads the variable at every partitioning, so setting it here, after
+# dolfinx is loaded, is in time). A value the user set is kept.
+os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
+
 try:  # basix >= 0.7 carries the UFL elements; 0.5 has basix.ufl_wrapper and ufl's own elements
     import basix.ufl as _basix_ufl
 
