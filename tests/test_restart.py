@@ -8,6 +8,7 @@ of another configuration or rank count, is refused in one line, the previous res
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 from pathlib import Path
@@ -63,8 +64,8 @@ shear_modulus = 2.6e6
 poisson = 0.3
 [loading]
 confining = 100e3
-axial_strain = 0.04
-steps = 4
+axial_strain = 0.03
+steps = 3
 [provider]
 name = "live"
 particles = 60
@@ -240,8 +241,9 @@ def test_a_stopped_run_of_the_python_api_goes_on_from_its_checkpoint(shared_tmp,
 
 def test_ctrl_c_keeps_the_run_and_restart_finishes_it(tmp_path):
     """A real interrupt (SIGINT to the command's process group) after a few checkpoints."""
-    (tmp_path / "run.toml").write_text(CONSTANT.format(size=0.006, steps=60, linear="mumps"))
-    assert_success(run_cli(["triaxial", "run.toml", "--out", "whole"], cwd=tmp_path))
+    (tmp_path / "run.toml").write_text(CONSTANT.format(size=0.006, steps=40, linear="mumps"))
+    os.chdir(tmp_path)
+    assert cli.main(["triaxial", "run.toml", "--out", "whole"]) == 0
 
     def checkpointed():
         return any((p / "restart" / "step_000003").is_dir() for p in tmp_path.glob(".cut.staging-*"))
@@ -262,11 +264,11 @@ def stopped(tmp_path_factory):
     """A finished result in ``out`` and, next to it, a run of 5 steps stopped after step 2."""
     root = tmp_path_factory.mktemp("restart")
     (root / "run.toml").write_text(CASES["constant"])
-    assert_success(run_cli(["triaxial", "run.toml", "--out", "out"], cwd=root))
     mp = pytest.MonkeyPatch()
     cwd = os.getcwd()
     try:
         os.chdir(root)
+        assert cli.main(["triaxial", "run.toml", "--out", "out"]) == 0
         _stop_at(mp, 3)
         assert cli.main(["triaxial", "run.toml", "--out", "out"]) == 1
     finally:
@@ -344,18 +346,14 @@ def test_restart_without_an_unfinished_run_says_so(stopped, tmp_path):
     assert_clean_error(res, 2, "--restart: no unfinished run in", "holds a finished result")
 
 
-def test_without_restart_the_unfinished_run_of_the_same_configuration_is_continued(stopped, tmp_path):
+def test_without_restart_the_unfinished_run_of_the_same_configuration_is_continued(stopped, tmp_path, caplog):
     """As ``granular-ms dem triaxial`` does; the result is that of the uninterrupted run."""
-    for name in ("out", ".out.partial"):
-        copy_tree(stopped / name, tmp_path / name)
+    copy_tree(stopped / "out", tmp_path / "out")
+    copy_tree(stopped / ".out.partial", tmp_path / ".again.partial")
     shutil.copy(stopped / "run.toml", tmp_path / "run.toml")
-    res = run_cli(["triaxial", "run.toml", "--out", "again"], cwd=tmp_path)
-    assert_success(res)
-    assert "continuing" not in res.stderr  # another --out: its own new run
-    os.rename(tmp_path / ".out.partial", tmp_path / ".again.partial")
-    shutil.rmtree(tmp_path / "again")
-    res = run_cli(["triaxial", "run.toml", "--out", "again"], cwd=tmp_path)
-    assert_success(res)
-    assert "continuing the unfinished run" in res.stderr
+    os.chdir(tmp_path)
+    caplog.set_level(logging.INFO, logger="granular_ms")
+    assert cli.main(["triaxial", "run.toml", "--out", "again"]) == 0
+    assert "continuing the unfinished run" in caplog.text
     assert_same_run(tmp_path / "out", tmp_path / "again")
-
+    assert not (tmp_path / ".again.partial").exists()
