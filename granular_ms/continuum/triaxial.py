@@ -281,6 +281,20 @@ class TriaxialSolver:
         compat.assemble_matrix_into(self.A, self.J, self.bcs)
         self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
 
+    def _fresh_linear_solver(self) -> None:
+        """An iterative solver starts the load step with a new preconditioner, in a new KSP: a
+        kept one, or the state a preconditioner set-up leaves in the KSP (with Debian 13's
+        PETSc, GAMG set up on the same matrix twice in one KSP solved differently), would
+        make the step's solves depend on the run's history, which a restart does not
+        reproduce. A direct solver keeps its factorisation (the same matrix factorises
+        alike)."""
+        if not self.linear.iterative:
+            return
+        self.linear.destroy()
+        self.ksp.destroy()
+        self.ksp, _ = linear_solver.create(self.A, self.V, self.options.linear)
+        self.linear = linear_solver.JacobianSolver(self.ksp, self.A, self.linear_solver_name)
+
     def _linear_rtol(self, norm: float, first: bool) -> float:
         """Relative tolerance of the linear solve for a residual of norm ``norm`` (N): the looser
         of LINEAR_FORCING × the Newton tolerance and, unless ``first`` (the step's first
@@ -426,7 +440,7 @@ class TriaxialSolver:
             writer.replay(self, done)
         t0 = time.perf_counter()
         for k in range(done + 1, n_steps + 1):
-            self.linear.forget()  # a step's solves depend on the step alone (restarts are exact)
+            self._fresh_linear_solver()  # the step's solves depend on the step alone
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
             self._advance(uz[k - 1], uz[k], 0, rec)
