@@ -31,9 +31,10 @@ What else carries state from one step to the next, and how a restart reproduces 
 Jacobian kept by :meth:`~granular_ms.continuum.triaxial.TriaxialSolver._assemble_jacobian` is
 reassembled from the same tangent (the same matrix, the same factorisation); an iterative
 solver's preconditioner, kept while it serves, would make the solves depend on the run's
-history, so every load step starts with a new one (:meth:`~granular_ms.continuum.linear_solver.
-JacobianSolver.forget`); offline providers answer each query from the query alone; the live one
-restores its farm from the cells' set the checkpoint names.
+history, so every load step starts with a new one, in a new KSP
+(:meth:`~granular_ms.continuum.triaxial.TriaxialSolver._fresh_linear_solver`); offline
+providers answer each query from the query alone; the live one restores its farm from the
+cells' set the checkpoint names.
 
 Collective over the solver's communicator.
 """

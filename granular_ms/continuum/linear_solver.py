@@ -115,8 +115,7 @@ class JacobianSolver:
     - up to :data:`PC_REUSE_CHANGE`: keeps the preconditioner;
     - up to :data:`PC_TRIAL_CHANGE`: tries the kept one within an iteration cap
       (:data:`PC_TRIAL_FACTOR` × the set-up solve's iterations per digit × the digits asked);
-    - beyond, or when a solve with a kept one fails or hits the cap: sets up a new one;
-    - after :meth:`forget` (the start of a load step): sets up a new one.
+    - beyond, or when a solve with a kept one fails or hits the cap: sets up a new one.
 
     The KSP is left with its own tolerances and without the reuse flag after a solve.
     ``setups``, ``reuses`` and ``failed_trials`` count the decisions, ``iterations`` the
@@ -132,12 +131,6 @@ class JacobianSolver:
         self._difference = None
         self._reference_norm = 0.0
         self.setups = self.reuses = self.failed_trials = self.iterations = 0
-
-    def forget(self) -> None:
-        """Set up a new preconditioner at the next solve: a run calls it at the start of every
-        load step, so that a step's solves depend on the step alone and a run restarted there
-        (:mod:`granular_ms.continuum.checkpoint`) solves as the uninterrupted run does."""
-        self.rate = None
 
     def change(self) -> float:
         """Relative change of ``A`` from the matrix of the last preconditioner set-up (inf if none)."""
