@@ -288,12 +288,15 @@ class TriaxialSolver:
         make the step's solves depend on the run's history, which a restart does not
         reproduce. A direct solver keeps its factorisation (the same matrix factorises
         alike)."""
-        if not self.linear.iterative:
+        old = self.linear
+        if not old.iterative:
             return
-        self.linear.destroy()
+        old.destroy()
         self.ksp.destroy()
         self.ksp, _ = linear_solver.create(self.A, self.V, self.options.linear)
         self.linear = linear_solver.JacobianSolver(self.ksp, self.A, self.linear_solver_name)
+        for count in ("setups", "reuses", "failed_trials", "iterations"):  # counted over the run
+            setattr(self.linear, count, getattr(old, count))
 
     def _linear_rtol(self, norm: float, first: bool) -> float:
         """Relative tolerance of the linear solve for a residual of norm ``norm`` (N): the looser
