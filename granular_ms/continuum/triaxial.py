@@ -23,8 +23,10 @@ and, if it has them, its ``commit()`` and ``rollback()`` are called when a step 
 cut (:class:`~granular_ms.providers.base.LiveField`).
 
 A Newton iteration reassembles the Jacobian only where the tangent changed since the last
-assembly; the iterative linear solvers keep their preconditioner while it still serves
-(:class:`~granular_ms.continuum.linear_solver.JacobianSolver`) and stop once the linear
+assembly; the iterative linear solvers keep their preconditioner within a load step while it
+still serves (:class:`~granular_ms.continuum.linear_solver.JacobianSolver`; every step starts
+with a new one, so that a run restarted from a checkpoint, :mod:`granular_ms.continuum.checkpoint`,
+solves as the uninterrupted run does) and stop once the linear
 residual is well below what the Newton test can see (:data:`LINEAR_FORCING`) or, after a
 step's first iteration, small against the iteration's residual (:data:`QUADRATIC_FORCING`).
 """
@@ -280,6 +282,23 @@ class TriaxialSolver:
         compat.assemble_matrix_into(self.A, self.J, self.bcs)
         self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
 
+    def _fresh_linear_solver(self) -> None:
+        """An iterative solver starts the load step with a new preconditioner, in a new KSP: a
+        kept one, or the state a preconditioner set-up leaves in the KSP (with Debian 13's
+        PETSc, GAMG set up on the same matrix twice in one KSP solved differently), would
+        make the step's solves depend on the run's history, which a restart does not
+        reproduce. A direct solver keeps its factorisation (the same matrix factorises
+        alike)."""
+        old = self.linear
+        if not old.iterative:
+            return
+        old.destroy()
+        self.ksp.destroy()
+        self.ksp, _ = linear_solver.create(self.A, self.V, self.options.linear)
+        self.linear = linear_solver.JacobianSolver(self.ksp, self.A, self.linear_solver_name)
+        for count in ("setups", "reuses", "failed_trials", "iterations"):  # counted over the run
+            setattr(self.linear, count, getattr(old, count))
+
     def _linear_rtol(self, norm: float, first: bool) -> float:
         """Relative tolerance of the linear solve for a residual of norm ``norm`` (N): the looser
         of LINEAR_FORCING × the Newton tolerance and, unless ``first`` (the step's first
@@ -403,19 +422,29 @@ class TriaxialSolver:
         self.params = params
 
     # ------------------------------------------------------------------ the program
-    def run(self, writer=None) -> list[StepRecord]:
-        """Run all steps; ``writer`` (optional) gets ``write(solver, step)`` after each one."""
+    def run(self, writer=None, checkpoints=None) -> list[StepRecord]:
+        """Run all steps; ``writer`` (optional) gets ``write(solver, step)`` after each one.
+
+        ``checkpoints`` (a :class:`~granular_ms.continuum.checkpoint.Checkpoints`) writes a
+        checkpoint after every step and, resuming, starts from the last one: the steps before
+        it are not run again (a ``writer`` with ``replay(solver, step)`` then writes their
+        fields again)."""
         n_steps = self.loading.steps
         if self.loading.schedule is None:  # (−ε_a H) k / N, as always
             uz = -self.loading.axial_strain * self.height * np.arange(n_steps + 1) / n_steps
         else:
             uz = -self.loading.axial_strains() * self.height
-        self.records = [self.record(0)]
-        if writer is not None:
-            self.update_pivs(1)
-            writer.write(self, 0)
+        done = 0 if checkpoints is None else checkpoints.start(self)
+        if done == 0:
+            self.records = [self.record(0)]
+            if writer is not None:
+                self.update_pivs(1)
+                writer.write(self, 0)
+        elif callable(getattr(writer, "replay", None)):
+            writer.replay(self, done)
         t0 = time.perf_counter()
-        for k in range(1, n_steps + 1):
+        for k in range(done + 1, n_steps + 1):
+            self._fresh_linear_solver()  # the step's solves depend on the step alone
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
             self._advance(uz[k - 1], uz[k], 0, rec)
@@ -424,6 +453,8 @@ class TriaxialSolver:
             self.records.append(full)
             if writer is not None:
                 writer.write(self, k)
+            if checkpoints is not None:
+                checkpoints.save(self, k)
             if self.comm.rank == 0:
                 logger.info("step %d/%d: eps_a = %.4e, q = %.4e Pa, p = %.4e Pa, %d Newton iterations%s (%.1f s)",
                             k, n_steps, full.eps_a, full.q, full.p, full.newton_iterations,
