@@ -113,10 +113,10 @@ def test_the_demo_command_gives_the_same_curves_on_one_and_two_ranks(tmp_path):
     shutil.copytree(tmp_path / "one" / "dem", tmp_path / "two" / "dem")  # the DNS is reused
     assert_success(run_cli(["demo", "semi-concurrent", "--out", "two", *REDUCED_ARGS], cwd=tmp_path,
                            ranks=2))
-    # the hierarchical continuum agrees to the parallel solve's round-off; the live cells take
-    # the drives of that solve, and the grains amplify its 1e-11 to about 1e-5 in 10 steps
-    for name, rel, strain in (("hierarchical/curves.csv", 1e-9, 1e-14), ("semi_concurrent/curves.csv", 1e-3, 1e-6),
-                              ("cells.csv", 1e-3, 1e-6)):
+    # both continua agree to the parallel solve's round-off: the live cells are driven on a grid
+    # (elements.on_grid), so the grains get the same drive and do not amplify it
+    for name, rel, strain in (("hierarchical/curves.csv", 1e-9, 1e-14), ("semi_concurrent/curves.csv", 1e-9, 1e-14),
+                              ("cells.csv", 1e-9, 1e-14)):
         one, two = rows(tmp_path / "one" / name), rows(tmp_path / "two" / name)
         assert len(one) == len(two) > 8, name
         for a, b in zip(one, two):
@@ -125,7 +125,7 @@ def test_the_demo_command_gives_the_same_curves_on_one_and_two_ranks(tmp_path):
     s1 = json.loads((tmp_path / "one" / "summary.json").read_text())
     s2 = json.loads((tmp_path / "two" / "summary.json").read_text())
     assert s2["dem"]["cached"] and s2["ranks"] == 2
-    for v, rel in (("hierarchical", 1e-9), ("semi_concurrent", 1e-3)):
+    for v, rel in (("hierarchical", 1e-9), ("semi_concurrent", 1e-9)):
         assert s2["variants"][v]["relative_l2_q"] == pytest.approx(s1["variants"][v]["relative_l2_q"], rel=rel)
 
 

@@ -110,10 +110,10 @@ def _summary(path: Path) -> dict:
 
 #: On several ranks two uninterrupted runs differ already (the parallel MUMPS solve is not
 #: bitwise reproducible: the curves by about 1e-12 here, the first Newton residuals of a
-#: plastic step, which depend on the committed state through the return map, by up to 0.3 %),
-#: and the live cells amplify that: the restarted run is compared to these relative
-#: tolerances there (the residuals by their counts only), and bit for bit serially.
-PARALLEL_RTOL = {"constant": 1e-9, "gamg": 1e-9, "live": 1e-6}
+#: plastic step, which depend on the committed state through the return map, by up to 0.3 %;
+#: the live cells' drive is rounded, so they do not amplify it): the restarted run is compared
+#: to this relative tolerance there (the residuals by their counts only), and bit for bit serially.
+PARALLEL_RTOL = {"constant": 1e-9, "gamg": 1e-9, "live": 1e-9}
 
 
 def _close(a, b, rtol: float, scale: float, where: str) -> None:

@@ -172,3 +172,20 @@ def test_the_live_provider_drives_the_cells_of_a_continuum_run():
         else:
             assert np.all(mu[at] == 1.4)
     assert np.isfinite(sigma).all()
+
+
+def test_a_cells_drive_on_its_grid_is_the_same_for_inputs_a_few_ulps_apart():
+    from granular_ms.semiconcurrent.elements import DRIVE_BITS, on_grid
+
+    rng = np.random.default_rng(5)
+    drive = rng.normal(size=(200, 6)) * 10.0 ** rng.uniform(-6, -2, size=(200, 1))
+    drive[7] = 0.0
+    near = drive * (1 + rng.uniform(-4, 4, size=drive.shape) * np.finfo(float).eps)
+    a, b = on_grid(drive), on_grid(near)
+    largest = np.max(np.abs(drive), axis=1, keepdims=True)
+    assert np.all(np.abs(a - drive) <= largest * 2.0 ** -DRIVE_BITS)  # within half a grid step of 2^-15
+    assert np.count_nonzero(a != b) <= 1  # the odd value on a grid point's boundary, if any
+    assert np.all(a[7] == 0.0)
+    assert np.array_equal(on_grid(drive * 2.0**-3), a * 2.0**-3)  # powers of two scale exactly
+    p = np.array([-170e3, -1.7e5 * (1 + 2 * np.finfo(float).eps), 0.0])
+    assert on_grid(p)[0] == on_grid(p)[1] and on_grid(p)[2] == 0.0

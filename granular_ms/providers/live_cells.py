@@ -86,8 +86,9 @@ class LiveCellField:
         mu, beta = (np.array(a, dtype=float) for a in self.fallback(query))
         el = self._elements(query)
         hot = self.hot.select(el.ids, el.centres, el.mean(query.gamma))
-        increment = tensors.deviator(el.mean(query.strain_increment))
-        p = tensors.mean_stress(el.mean(query.stress))
+        # on a grid, so that the FE solve's last bits do not reach the chaotic grains (elements.on_grid)
+        increment = tensors.deviator(elements.on_grid(el.mean(query.strain_increment)))
+        p = elements.on_grid(tensors.mean_stress(el.mean(query.stress)))
         self.hot_ids = el.ids[hot]
         requests = {int(el.ids[k]): (increment[k], float(p[k])) for k in np.flatnonzero(hot)}
         answers = self.farm.drive(requests)

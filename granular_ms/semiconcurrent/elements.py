@@ -5,6 +5,14 @@ element's id, so the id must be the same whatever the number of ranks: it is the
 element's centre in the lexicographic order (x, then y, then z) of all centres, each rounded to
 a grid of :data:`KEY_RESOLUTION` × the domain's size so that the last bits of a centre computed
 on another partition do not matter.
+
+What drives an element's cell is rounded likewise (:func:`on_grid`): the continuum's solution
+differs between rank counts, and between two runs on several ranks (the parallel direct
+solve's order of operations), in its last bits, and a packing of grains is chaotic, so a
+difference of 1e-16 in its drive grows to per cent in μ and β within a few steps. On a grid of
+2^-:data:`DRIVE_BITS` of the drive's magnitude the cells get the same drive on any partition,
+bar a round-off that falls on a grid point's boundary (a chance of the order of 1e-7 per value
+for the parallel solve's 1e-12).
 """
 
 from __future__ import annotations
@@ -15,6 +23,10 @@ import numpy as np
 
 #: Relative size of the grid centres are rounded to before they are compared.
 KEY_RESOLUTION = 1e-9
+
+#: A cell's drive (its element's strain increment, its mean stress) is rounded to
+#: 2^-DRIVE_BITS (1.5e-5) of its largest component: far below what a grain cell resolves.
+DRIVE_BITS = 16
 
 
 @dataclass(frozen=True)
@@ -44,6 +56,20 @@ class Elements:
     def spread(self, per_element: np.ndarray) -> np.ndarray:
         """Per-element values given to each point, ``(n, ...)``."""
         return np.asarray(per_element)[self.of_point]
+
+
+def on_grid(values: np.ndarray, bits: int = DRIVE_BITS) -> np.ndarray:
+    """Each row of ``values`` (``(m, k)``; ``(m,)``: a scalar per row) rounded to a multiple of
+    the power of two 2^(e − ``bits``), 2^e the power of two at or above the row's largest
+    magnitude (zero rows stay zero). Powers of two scale exactly, so equal inputs give equal
+    outputs and inputs a few ulps apart almost always do."""
+    values = np.asarray(values, dtype=float)
+    rows = values.reshape(len(values), -1)
+    largest = np.max(np.abs(rows), axis=1) if rows.size else np.zeros(len(values))
+    _, exponent = np.frexp(largest)  # largest = f · 2^exponent, 0.5 <= f < 1
+    step = np.ldexp(1.0, exponent - int(bits))[:, None]
+    rounded = np.where(largest[:, None] > 0, np.rint(rows / step) * step, rows)
+    return rounded.reshape(values.shape)
 
 
 def keys(centres: np.ndarray, bounds: np.ndarray) -> np.ndarray:
