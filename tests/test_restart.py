@@ -241,12 +241,13 @@ def test_a_stopped_run_of_the_python_api_goes_on_from_its_checkpoint(shared_tmp,
 
 def test_ctrl_c_keeps_the_run_and_restart_finishes_it(tmp_path):
     """A real interrupt (SIGINT to the command's process group) after a few checkpoints."""
-    (tmp_path / "run.toml").write_text(CONSTANT.format(size=0.006, steps=40, linear="mumps"))
+    # long enough that the interrupt comes in the middle on an idle machine too
+    (tmp_path / "run.toml").write_text(CONSTANT.format(size=0.006, steps=100, linear="mumps"))
     os.chdir(tmp_path)
     assert cli.main(["triaxial", "run.toml", "--out", "whole"]) == 0
 
-    def checkpointed():
-        return any((p / "restart" / "step_000003").is_dir() for p in tmp_path.glob(".cut.staging-*"))
+    def checkpointed():  # step 3 or a later one (only the last set is kept)
+        return any(int(p.name.rpartition("_")[2]) >= 3 for p in tmp_path.glob(".cut.staging-*/restart/step_*"))
 
     res = run_cli(["triaxial", "run.toml", "--out", "cut"], cwd=tmp_path, interrupt_when=checkpointed)
     assert res.code == 130 and "Traceback" not in res.stderr, res.describe()
