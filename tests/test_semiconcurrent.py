@@ -61,6 +61,10 @@ def test_hot_elements_by_region_and_by_a_latched_gamma_threshold():
     assert latch.select(ids, centres, np.array([0.0, 0.06, 0.01, 0.0])).tolist() == [False, True, False, False]
     # γ of element 1 falls back below the threshold (a new mean): it stays hot
     assert latch.select(ids, centres, np.array([0.07, 0.01, 0.01, 0.0])).tolist() == [True, True, False, False]
+    assert latch.latched == [0, 1]
+    again = HotElements("gamma", threshold=0.05)  # from a checkpoint: the latched ones stay hot
+    again.restore(latch.latched)
+    assert again.select(ids, centres, np.zeros(4)).tolist() == [True, True, False, False]
     assert HotElements().select(ids, centres, np.zeros(4)).all()
     for bad in (dict(rule="some"), dict(rule="region"), dict(rule="gamma"),
                 dict(rule="gamma", threshold=float("nan")), dict(rule="region", region=[[1, 1, 1], [0, 0, 0]])):

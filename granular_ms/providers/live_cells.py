@@ -82,7 +82,7 @@ class LiveCellField:
             if self._restore_from is not None:
                 got = self.farm.restore(self._restore_from, self.load_cell, self._restore_step)
                 self.commits = int(got["extra"].get("commits", got["step"]))
-                self.hot._latched = set(int(i) for i in got["extra"].get("latched", []))
+                self.hot.restore(got["extra"].get("latched", []))
         mu, beta = (np.array(a, dtype=float) for a in self.fallback(query))
         el = self._elements(query)
         hot = self.hot.select(el.ids, el.centres, el.mean(query.gamma))
@@ -120,7 +120,7 @@ class LiveCellField:
         self.commits += 1
         if self.checkpoint is not None and self.farm is not None:
             self.farm.save(self.checkpoint, self.commits,
-                           {"commits": self.commits, "latched": sorted(int(i) for i in self.hot._latched)},
+                           {"commits": self.commits, "latched": self.hot.latched},
                            keep=self.pinned)
         notify(self.fallback, "commit")
 

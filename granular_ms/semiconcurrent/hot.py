@@ -51,3 +51,12 @@ class HotElements:
         crossed = np.asarray(gamma) >= self.threshold
         self._latched.update(int(i) for i in np.asarray(ids)[crossed])
         return np.isin(ids, list(self._latched))
+
+    @property
+    def latched(self) -> list[int]:
+        """The ids of the elements made hot by the γ threshold so far, sorted (for a checkpoint)."""
+        return sorted(self._latched)
+
+    def restore(self, latched) -> None:
+        """Take the latched elements of a checkpoint (:attr:`latched`) as this rule's own."""
+        self._latched = {int(i) for i in latched}
