@@ -23,10 +23,10 @@ and, if it has them, its ``commit()`` and ``rollback()`` are called when a step 
 cut (:class:`~granular_ms.providers.base.LiveField`).
 
 A Newton iteration reassembles the Jacobian only where the tangent changed since the last
-assembly; the iterative linear solvers keep their preconditioner within a load step while it
-still serves (:class:`~granular_ms.continuum.linear_solver.JacobianSolver`; every step starts
-with a new one, so that a run restarted from a checkpoint, :mod:`granular_ms.continuum.checkpoint`,
-solves as the uninterrupted run does) and stop once the linear
+assembly; the iterative linear solvers keep their preconditioner while it still serves
+(:class:`~granular_ms.continuum.linear_solver.JacobianSolver`; in a checkpointed run, every
+load step starts with a new one, so that a run restarted from a checkpoint,
+:mod:`granular_ms.continuum.checkpoint`, solves as the uninterrupted run does) and stop once the linear
 residual is well below what the Newton test can see (:data:`LINEAR_FORCING`) or, after a
 step's first iteration, small against the iteration's residual (:data:`QUADRATIC_FORCING`).
 """
@@ -283,12 +283,13 @@ class TriaxialSolver:
         self._assembled = (self.A.stateGet(), np.array(tangent, dtype=float, copy=True))
 
     def _fresh_linear_solver(self) -> None:
-        """An iterative solver starts the load step with a new preconditioner, in a new KSP: a
-        kept one, or the state a preconditioner set-up leaves in the KSP (with Debian 13's
-        PETSc, GAMG set up on the same matrix twice in one KSP solved differently), would
-        make the step's solves depend on the run's history, which a restart does not
-        reproduce. A direct solver keeps its factorisation (the same matrix factorises
-        alike)."""
+        """In a checkpointed run, an iterative solver starts each load step with a new
+        preconditioner, in a new KSP: a kept one, or the state a preconditioner set-up leaves
+        in the KSP (with Debian 13's PETSc, GAMG set up on the same matrix twice in one KSP
+        solved differently), would make the step's solves depend on the run's history, which
+        a restart does not reproduce. A direct solver keeps its factorisation (the same matrix
+        factorises alike). A run without checkpoints keeps its preconditioner across steps
+        while it serves (a set-up saved per step)."""
         old = self.linear
         if not old.iterative:
             return
@@ -444,7 +445,8 @@ class TriaxialSolver:
             writer.replay(self, done)
         t0 = time.perf_counter()
         for k in range(done + 1, n_steps + 1):
-            self._fresh_linear_solver()  # the step's solves depend on the step alone
+            if checkpoints is not None:
+                self._fresh_linear_solver()  # the step's solves depend on the step alone
             self.update_pivs(k)
             rec = StepRecord(k, 0, 0, 0, 0, 0, 0)
             self._advance(uz[k - 1], uz[k], 0, rec)
