@@ -31,7 +31,7 @@ What else carries state from one step to the next, and how a restart reproduces 
 Jacobian kept by :meth:`~granular_ms.continuum.triaxial.TriaxialSolver._assemble_jacobian` is
 reassembled from the same tangent (the same matrix, the same factorisation); an iterative
 solver's preconditioner, kept while it serves, would make the solves depend on the run's
-history, so every load step starts with a new one, in a new KSP
+history, so every load step of a checkpointed run starts with a new one, in a new KSP
 (:meth:`~granular_ms.continuum.triaxial.TriaxialSolver._fresh_linear_solver`); offline
 providers answer each query from the query alone; the live one restores its farm from the
 cells' set the checkpoint names.
@@ -56,6 +56,7 @@ from granular_ms.atomic import atomic_write
 from granular_ms.errors import ComputationError, InputError
 from granular_ms.jsonfile import read_json
 from granular_ms.npzformat import finite, open_npz, save_npz
+from granular_ms.workflows.parallel import on_root
 
 log = logging.getLogger(__name__)
 
@@ -246,15 +247,14 @@ class Checkpoints:
         """Write the checkpoint of the accepted load step ``step`` (collective)."""
         comm, rank = solver.comm, solver.comm.rank
         where = self.directory / _step_name(step)
-        error = None
-        if rank == 0:
+
+        def make_directory():
             try:
                 where.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
-                error = f"checkpoint {where}: cannot be created: {exc.strerror or exc}"
-        error = comm.bcast(error, root=0)
-        if error:
-            raise CheckpointWriteError(error)
+                raise CheckpointWriteError(f"checkpoint {where}: cannot be created: {exc.strerror or exc}") from None
+
+        on_root(comm, make_directory, f"creating {where}")
         data = {"format": np.array(FORMAT), "format_version": np.array(FORMAT_VERSION),
                 "step": np.array(step), "rank": np.array(rank), "ranks": np.array(comm.size),
                 "u": solver.u_committed, "gamma": solver.gamma, "queried_strain": solver.queried_strain,
@@ -262,7 +262,8 @@ class Checkpoints:
                 **{f"state/{k}": np.asarray(v) for k, v in solver.state.items()}}
         _agree(comm, _write(_rank_file(where, rank), data), CheckpointWriteError)
         provider = self.field.restart_state() if callable(getattr(self.field, "restart_state", None)) else None
-        if rank == 0:
+
+        def write_run():
             from granular_ms.continuum import compat
 
             run = {"format": FORMAT, "format_version": FORMAT_VERSION, "step": int(step),
@@ -275,12 +276,13 @@ class Checkpoints:
                 atomic_write(self.directory / LATEST, lambda fh: fh.write(
                     json.dumps({"step": int(step), "directory": where.name})), text=True)
             except OSError as exc:
-                error = f"checkpoint {where}: could not be written: {exc.strerror or exc}"
-            else:
-                for old in self.directory.glob("step_*"):
-                    if old.is_dir() and old.name != where.name:
-                        shutil.rmtree(old, ignore_errors=True)
-        _agree(comm, comm.bcast(error, root=0), CheckpointWriteError)
+                raise CheckpointWriteError(f"checkpoint {where}: could not be written: "
+                                           f"{exc.strerror or exc}") from None
+            for old in self.directory.glob("step_*"):
+                if old.is_dir() and old.name != where.name:
+                    shutil.rmtree(old, ignore_errors=True)
+
+        on_root(comm, write_run, f"writing {where / RUN_JSON}")
         hook = getattr(self.field, "checkpoint_written", None)
         if callable(hook):
             hook()
@@ -314,20 +316,23 @@ class Checkpoints:
         from granular_ms.continuum.triaxial import StepRecord
 
         comm = solver.comm
-        run, error = None, None
-        if comm.rank == 0:
+
+        def read_run():
             try:
                 run = inspect(self.directory, self.digest, comm.size, deep=False)
-                if run["dolfinx"] != compat.DOLFINX_VERSION:
-                    raise RestartError(f"{self.directory / _step_name(run['step']) / RUN_JSON}: written "
-                                       f"with dolfinx {run['dolfinx']}; this is dolfinx {compat.DOLFINX_VERSION}")
-                if sorted(run["state"]) != sorted(solver.state):
-                    raise RestartError(f"{self.directory / _step_name(run['step']) / RUN_JSON}: the state "
-                                       f"variables {run['state']} are not the law's ({', '.join(solver.state)})")
-            except (RestartError, InputError) as exc:
-                error = str(exc)
-        _agree(comm, comm.bcast(error, root=0), RestartError)
-        run = comm.bcast(run, root=0)
+            except RestartError:
+                raise
+            except InputError as exc:  # any other unreadable input: a checkpoint that cannot be continued
+                raise RestartError(str(exc)) from None
+            if run["dolfinx"] != compat.DOLFINX_VERSION:
+                raise RestartError(f"{self.directory / _step_name(run['step']) / RUN_JSON}: written "
+                                   f"with dolfinx {run['dolfinx']}; this is dolfinx {compat.DOLFINX_VERSION}")
+            if sorted(run["state"]) != sorted(solver.state):
+                raise RestartError(f"{self.directory / _step_name(run['step']) / RUN_JSON}: the state "
+                                   f"variables {run['state']} are not the law's ({', '.join(solver.state)})")
+            return run
+
+        run = on_root(comm, read_run, f"reading the checkpoint in {self.directory}")
         step = run["step"]
         path = _rank_file(self.directory / _step_name(step), comm.rank)
         error, arrays = None, None
@@ -396,10 +401,6 @@ class CheckpointedFieldWriter:
             self.writer.write_values(self.checkpoints.load_fields(solver.comm, step), step)
 
 
-__all__ = ["CheckpointWriteError", "CheckpointedFieldWriter", "Checkpoints", "DIRECTORY", "FORMAT",
-           "FORMAT_VERSION", "RestartError", "config_digest", "inspect"]
-
-
 def plan(out: str | os.PathLike, digest: str, ranks: int, restart: bool = False,
          option: str = "--out") -> Path | None:
     """The unfinished run ``granular-ms triaxial`` continues into ``out``, or None (a new run);
@@ -426,3 +427,7 @@ def plan(out: str | os.PathLike, digest: str, ranks: int, restart: bool = False,
         log.warning("the unfinished run in %s is not continued: %s", partial, exc)
         return None
     return partial
+
+
+__all__ = ["CheckpointWriteError", "CheckpointedFieldWriter", "Checkpoints", "DIRECTORY", "FORMAT",
+           "FORMAT_VERSION", "RestartError", "config_digest", "inspect", "plan"]
