@@ -1,9 +1,9 @@
 """The LAMMPS cell's checkpoint (LammpsCell.save/load) and the cell on more ranks than one.
 
 Serially: a cell loaded from its checkpoint goes on bit for bit; ``ranks_per_cell`` is checked
-in a run configuration. Under ``mpirun -n 2`` (``-m mpi``): the same checkpoint loaded on a
-2-rank communicator, alone and as a farm's cell chosen by ``ranks_per_cell = 2``, answers as on
-one rank, to the tolerances stated below."""
+in a run configuration. The same checkpoint loaded on all the run's ranks (2 under
+``mpirun -n 2``, ``-m mpi``), alone and as a farm's cell chosen by ``ranks_per_cell`` = that
+count, answers as on one rank, to the tolerances stated below."""
 
 import numpy as np
 import pytest
@@ -92,32 +92,34 @@ def test_ranks_per_cell_is_checked(tmp_path):
 
 @needs_lammps
 @pytest.mark.mpi
-def test_a_cell_on_two_ranks_answers_as_on_one(shared_tmp):
-    """The same accepted state on 1 and on 2 ranks: LAMMPS splits the box between the ranks, so
-    the forces are summed in another order and the runs part by round-off, which the grains'
-    collisions amplify. Over two increments of ε_s = 0.2 % (about 4000 steps) μ and β agree to
-    1e-6 (relative, and absolute for β), and the step counts are the same."""
+def test_a_cell_on_all_ranks_answers_as_on_one(shared_tmp):
+    """The same accepted state on one rank and on all ranks of the run (2 under ``mpirun -n 2``):
+    LAMMPS splits the box between the ranks, so the forces are summed in another order and the
+    runs part by round-off, which the grains' collisions amplify. Over two increments of
+    ε_s = 0.2 % (about 4000 steps) μ and β agree to 1e-6 (relative, and absolute for β), and
+    the step counts are the same. Serially the cell and the farm's group are one rank, and the
+    answers are those of the one-rank cell."""
     from granular_ms.semiconcurrent.lammps_cell import LammpsCell
 
-    if COMM.size != 2:
-        pytest.skip("needs mpirun -n 2")
+    ranks = COMM.size
     path = saved_cell(shared_tmp)
-    two = LammpsCell.load(path, comm=COMM)
-    assert two.lmp.extract_setting("world_size") == 2
-    on_two = drive(two)
-    two.close()
-    # the farm: ranks_per_cell = 2 puts the cell on both ranks; rank 0 asks for it
-    farm = Farm(lambda i, p, comm: LammpsCell.load(path, comm=comm), COMM, ranks_per_cell=2)
-    assert farm.groups == 1 and farm.cell_comm.size == 2
+    shared = LammpsCell.load(path, comm=COMM)
+    assert shared.lmp.extract_setting("world_size") == ranks
+    on_all = drive(shared)
+    shared.close()
+    # the farm: ranks_per_cell = all ranks puts the cell on every rank; rank 0 asks for it
+    farm = Farm(lambda i, p, comm=None: LammpsCell.load(path, comm=comm), COMM, ranks_per_cell=ranks)
+    assert farm.groups == 1
+    assert (1 if farm.cell_comm is None else farm.cell_comm.size) == ranks  # one rank: no sub-communicator
     got = [farm.drive({7: (STEP, P)} if COMM.rank == 0 else {}) for _ in range(2)]
     farm.cells[7].close()
     if COMM.rank == 0:
         with LammpsCell.load(path) as one:
             on_one = drive(one)
-        for a, b, g in zip(on_one, on_two, got):
+        for a, b, g in zip(on_one, on_all, got):
             assert b.mu == pytest.approx(a.mu, rel=1e-6)
             assert b.eps_v / b.eps_s == pytest.approx(a.eps_v / a.eps_s, abs=1e-6)
             assert b.info["steps"] == a.info["steps"]
-            assert g[7] == (b.mu, b.eps_v / b.eps_s)  # the farm's cell is the 2-rank cell
+            assert g[7] == (b.mu, b.eps_v / b.eps_s)  # the farm's cell is the all-rank cell
     else:
         assert got == [{}, {}]
