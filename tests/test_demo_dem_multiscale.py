@@ -8,10 +8,8 @@ reuses the cached DEM and gives the same numbers.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,24 +20,14 @@ import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 from granular_ms.pivs import PivHistory
 from granular_ms.workflows import compare, on_root
 from granular_ms.micro.upscale import hold_elastic_range
+from demo_scripts import reduced_run
 
-DEMO = Path(__file__).parents[1] / "demos" / "dem_multiscale.py"
 COMM = MPI.COMM_WORLD
-
-
-def load_demo():
-    spec = importlib.util.spec_from_file_location("dem_multiscale_demo", DEMO)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
-    out = Path(COMM.bcast(str(tmp_path_factory.mktemp("dem_demo")) if COMM.rank == 0 else None))
-    demo = load_demo()
-    summary = demo.main(["--reduced", "--out", str(out)])
-    return demo, out, summary
+    return reduced_run(tmp_path_factory, "dem_multiscale.py", "dem_demo")
 
 
 @pytest.mark.mpi

@@ -6,7 +6,6 @@ generated second family (tests/dic_family_b.py)."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -18,16 +17,9 @@ from mpi4py import MPI
 import dolfinx
 
 from granular_ms.workflows import experiment_multiscale as em
+from demo_scripts import load_demo, reduced_run
 
-DEMO = Path(__file__).parents[1] / "demos" / "experiment_multiscale.py"
 COMM = MPI.COMM_WORLD
-
-
-def load_demo():
-    spec = importlib.util.spec_from_file_location("experiment_multiscale_demo", DEMO)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 FAMILY_B = Path(__file__).parent / "dic_family_b.py"
@@ -35,9 +27,7 @@ FAMILY_B = Path(__file__).parent / "dic_family_b.py"
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
-    out = Path(COMM.bcast(str(tmp_path_factory.mktemp("exp_demo")) if COMM.rank == 0 else None))
-    demo = load_demo()
-    return demo, out, demo.main(["--reduced", "--out", str(out)])
+    return reduced_run(tmp_path_factory, "experiment_multiscale.py", "exp_demo")
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +40,7 @@ def family_b_run(tmp_path_factory):
         subprocess.run([sys.executable, str(FAMILY_B), str(root / "data")], check=True,
                        capture_output=True)
     COMM.Barrier()
-    demo = load_demo()
+    demo = load_demo("experiment_multiscale.py")
     return demo, root, demo.main(["--reduced", "--out", str(root / "out"), "--data", str(root / "data")])
 
 

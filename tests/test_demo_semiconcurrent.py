@@ -7,11 +7,9 @@ here the drives come from the parallel FE solve, whose round-off the grains ampl
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import shutil
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,16 +18,9 @@ from mpi4py import MPI
 import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
 
 from cli_cases import assert_success, run_cli
+from demo_scripts import load_demo, reduced_run
 
-DEMO = Path(__file__).parents[1] / "demos" / "semiconcurrent.py"
 COMM = MPI.COMM_WORLD
-
-
-def load_demo():
-    spec = importlib.util.spec_from_file_location("semiconcurrent_demo", DEMO)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def rows(path):
@@ -39,10 +30,7 @@ def rows(path):
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
-    out = Path(COMM.bcast(str(tmp_path_factory.mktemp("semi_demo")) if COMM.rank == 0 else None))
-    demo = load_demo()
-    summary = demo.main(["--reduced", "--out", str(out)])
-    return demo, out, summary
+    return reduced_run(tmp_path_factory, "semiconcurrent.py", "semi_demo")
 
 
 @pytest.mark.mpi
@@ -130,7 +118,7 @@ def test_the_demo_command_gives_the_same_curves_on_one_and_two_ranks(tmp_path):
 
 
 def _reduced_args():
-    demo = load_demo()
+    demo = load_demo("semiconcurrent.py")
     out = []
     for k, v in demo.REDUCED.items():
         out += ["--" + k.replace("_", "-"), str(v)]

@@ -2,25 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 import dolfinx  # noqa: F401 - a missing dolfinx fails the module here
-
-DEMO = Path(__file__).parents[1] / "demos" / "custom_provider.py"
-
-
-def load_demo():
-    spec = importlib.util.spec_from_file_location("custom_provider_demo", DEMO)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from demo_scripts import load_demo
 
 
 def test_custom_provider_demo(tmp_path):
-    demo = load_demo()
+    demo = load_demo("custom_provider.py")
     from granular_ms import providers
 
     assert "softening" in providers.available()
