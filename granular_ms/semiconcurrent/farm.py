@@ -211,16 +211,10 @@ class Farm:
         comm=cell_comm)`` with ``ranks_per_cell`` > 1) reads one cell. On as many groups as the
         run that wrote it, every cell goes back to its group; otherwise the cells are placed
         again by cost, in id order. Returns ``(step, extra)`` of the set as a dict."""
+        from granular_ms.workflows.parallel import on_root
+
         directory = Path(directory)
-        state = None
-        if self.rank == 0:
-            try:
-                state = _read_set(directory, step)
-            except InputError as exc:
-                state = exc
-        state = state if self.comm is None else self.comm.bcast(state, root=0)
-        if isinstance(state, Exception):
-            raise state
+        state = on_root(self.comm, lambda: _read_set(directory, step), f"reading the cells' set in {directory}")
         farm = state["farm"]
         where = Path(state["where"])
         self.costs = {int(k): float(v) for k, v in farm["costs"].items()}
