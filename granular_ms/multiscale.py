@@ -84,8 +84,6 @@ def run_continuum(config: RunConfig, comm=MPI.COMM_WORLD, out_dir: str | Path | 
         if callable(getattr(field, "restart_state", None)) and getattr(field, "checkpoint", False) is None:
             field.checkpoint = out / ck.DIRECTORY / "cells"
         checkpoints = ck.Checkpoints(out / ck.DIRECTORY, ck.config_digest(config), field, resume=restart)
-        if restart and not comm.bcast((out / ck.DIRECTORY / ck.LATEST).is_file() if comm.rank == 0 else None):
-            raise ck.RestartError(f"{out / ck.DIRECTORY / ck.LATEST}: no checkpoint to continue from")
     tagged = mesh if mesh is not None else _from_table(config, "mesh", lambda: meshes.from_config(comm, config.mesh))
     solver = TriaxialSolver(tagged, config.material, config.loading, field, config.solver, law=law)
     try:
