@@ -56,6 +56,8 @@ of a band (a per-point mask from the coordinates, one normal) once it is switche
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from granular_ms.continuum.drucker_prager import APEX_REGULARISATION, TANGENTS, elastic_stiffness
@@ -63,6 +65,8 @@ from granular_ms.continuum.drucker_prager import return_map as dp_return_map
 from granular_ms.continuum.law import MaterialLaw
 from granular_ms.providers.base import piv_problem
 from granular_ms.tensors import IDENTITY_MANDEL, SQRT2, from_mandel
+
+logger = logging.getLogger(__name__)
 
 #: Branch codes of :func:`return_map`.
 ELASTIC, SLIP, APEX = 0, 1, 2
@@ -144,6 +148,9 @@ def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
     slip = plastic & ~apex
     branch = np.zeros(n_pts, dtype=np.int8)
     branch[slip], branch[apex] = SLIP, APEX
+    if logger.isEnabledFor(logging.DEBUG):
+        logger.debug("plane slip: %d points, %d elastic, %d slip, %d apex", n_pts,
+                     n_pts - int(plastic.sum()), int(slip.sum()), int(apex.sum()))
 
     safe = np.where(tau_norm > 0.0, tau_norm, 1.0)
     s = np.where((tau_norm > 0.0)[:, None], tau / safe[:, None], 0.0)

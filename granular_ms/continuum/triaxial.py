@@ -329,6 +329,7 @@ class TriaxialSolver:
             compat.set_bc(self.b, self.bcs, u_vec, -1.0)
             norm = self.b.norm()
             residuals.append(norm / self.f_ref)
+            logger.debug("Newton iteration %d: relative residual %.3e", it, norm / self.f_ref)
             done = (stress, eps, new_state)
             if it > 0 and norm <= tol:
                 return True, it, residuals, done
