@@ -56,11 +56,34 @@ axial_strain = {axial_strain}
 steps = {steps}
 [provider]
 name = "constant"
-mu = 1.2
+mu = {mu}
 beta = {beta}
 [output]
 dir = "out"
-"""
+{output}"""
+
+#: A box of bricks whose PIVs come from live grain cells (``{provider}``: more [provider]
+#: keys), with a constant fallback; ``{output}``: the [output] table's keys.
+LIVE_BOX = """\
+[mesh]
+kind = "box"
+lengths = {lengths}
+cells = {cells}
+[material]
+shear_modulus = 2.6e6
+poisson = 0.3
+[loading]
+confining = 100e3
+axial_strain = {axial_strain}
+steps = {steps}
+[provider]
+name = "live"
+{provider}[provider.fallback]
+name = "constant"
+mu = 0.9
+beta = 0.1
+[output]
+{output}"""
 
 
 @dataclasses.dataclass
@@ -278,16 +301,28 @@ def copy_tree(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
     return Path(dst)
 
 
-def small_triaxial(path: str | os.PathLike, *, size: float = 0.004, axial_strain: float = 0.01,
-                   steps: int = 3, beta: float = 0.2, extra: str = "") -> Path:
-    """Write the small triaxial configuration (``extra`` is appended as TOML text)."""
+def small_triaxial_text(*, size: float = 0.004, axial_strain: float = 0.01, steps: int = 3,
+                        beta: float = 0.2, mu: float = 1.2, output: str = "") -> str:
+    """The small triaxial configuration (``output``: more [output] keys, as TOML lines)."""
+    return SMALL_TRIAXIAL.format(size=size, axial_strain=axial_strain, steps=steps, beta=beta, mu=mu,
+                                 output=output)
+
+
+def small_triaxial(path: str | os.PathLike, *, extra: str = "", **kw) -> Path:
+    """Write :func:`small_triaxial_text` of ``kw`` (``extra`` is appended as TOML text)."""
     path = Path(path)
-    path.write_text(SMALL_TRIAXIAL.format(size=size, axial_strain=axial_strain, steps=steps,
-                                          beta=beta) + extra, encoding="utf-8")
+    path.write_text(small_triaxial_text(**kw) + extra, encoding="utf-8")
     return path
 
 
-__all__ = ["MPIRUN", "Result", "SMALL_TRIAXIAL", "TABLE_VARIABLE", "TIMEOUT", "assert_clean_error",
+def live_box(*, lengths, cells, axial_strain: float, steps: int, provider: str = "",
+             output: str = "") -> str:
+    """:data:`LIVE_BOX` for box ``lengths`` (m) and ``cells`` (lists)."""
+    return LIVE_BOX.format(lengths=list(lengths), cells=list(cells), axial_strain=axial_strain,
+                           steps=steps, provider=provider, output=output)
+
+
+__all__ = ["LIVE_BOX", "MPIRUN", "Result", "SMALL_TRIAXIAL", "TABLE_VARIABLE", "TIMEOUT", "assert_clean_error",
            "assert_no_leftovers", "assert_success", "assert_unchanged", "catching_interrupts",
            "cli_command", "copy_tree", "environment", "leftovers", "record", "run_cli",
-           "small_triaxial", "tree_digest"]
+           "live_box", "small_triaxial", "small_triaxial_text", "tree_digest"]

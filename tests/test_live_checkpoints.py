@@ -16,6 +16,8 @@ from granular_ms.providers.live_cells import LiveCellField
 from granular_ms.semiconcurrent.dem_cell import DemGrainCell
 from granular_ms.semiconcurrent.lammps_cell import lammps_available
 
+from cli_cases import assert_success, live_box, run_cli
+
 COMM = MPI.COMM_WORLD
 P = -100e3
 BOUNDS = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 2.0]])
@@ -106,34 +108,12 @@ def test_lammps_cells_restarted_from_the_checkpoint_go_on_bit_for_bit(tmp_path):
     check_restart(make, LammpsCell.load, tmp_path / "cells")
 
 
-RUN = """\
-[mesh]
-kind = "box"
-lengths = [0.01, 0.01, 0.01]
-cells = [1, 1, 1]
-[material]
-shear_modulus = 2.6e6
-poisson = 0.3
-[loading]
-confining = 100e3
-axial_strain = 0.01
-steps = 3
-[provider]
-name = "live"
-particles = 60
-checkpoint = "cells"
-[provider.fallback]
-name = "constant"
-mu = 0.9
-beta = 0.1
-[output]
-xdmf = false
-"""
+RUN = live_box(lengths=[0.01, 0.01, 0.01], cells=[1, 1, 1], axial_strain=0.01, steps=3,
+               provider='particles = 60\ncheckpoint = "cells"\n', output="xdmf = false\n")
 
 
 def test_a_run_checkpoints_its_cells_in_its_output_directory(tmp_path):
     """``checkpoint = "cells"``: the set of the last accepted step in OUT/cells."""
-    from cli_cases import assert_success, run_cli
 
     (tmp_path / "live.toml").write_text(RUN)
     assert_success(run_cli(["triaxial", "live.toml", "--out", "run"], cwd=tmp_path))

@@ -14,33 +14,12 @@ from granular_ms.continuum.triaxial import TriaxialSolver
 from granular_ms.providers import registry
 from granular_ms.settings import Loading, Material
 
-from cli_cases import assert_clean_error, assert_success, run_cli
+from cli_cases import assert_clean_error, assert_success, live_box, run_cli
 
-CONFIG = """\
-[mesh]
-kind = "box"
-lengths = [0.01, 0.01, 0.02]
-cells = [2, 2, 2]
-[material]
-shear_modulus = 2.6e6
-poisson = 0.3
-[loading]
-confining = 100e3
-axial_strain = 0.02
-steps = 4
-[provider]
-name = "live"
-hot = "region"
-region_min = [0.0, 0.0, 0.0]
-region_max = [0.005, 0.005, 0.01]
-particles = 100
-[provider.fallback]
-name = "constant"
-mu = 0.9
-beta = 0.1
-[output]
-xdmf = false
-"""
+CONFIG = live_box(lengths=[0.01, 0.01, 0.02], cells=[2, 2, 2], axial_strain=0.02, steps=4,
+                  provider=('hot = "region"\nregion_min = [0.0, 0.0, 0.0]\n'
+                            "region_max = [0.005, 0.005, 0.01]\nparticles = 100\n"),
+                  output="xdmf = false\n")
 
 
 def _curves(path):

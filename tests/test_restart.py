@@ -21,64 +21,25 @@ from granular_ms import cli
 from granular_ms.continuum import output
 from granular_ms.errors import ComputationError
 
-from cli_cases import (assert_clean_error, assert_success, assert_unchanged, copy_tree, run_cli,
-                       tree_digest)
+from cli_cases import (assert_clean_error, assert_success, assert_unchanged, copy_tree, live_box,
+                       run_cli, small_triaxial_text, tree_digest)
 from fields_file import assert_same_fields, datasets
 
 COMM = MPI.COMM_WORLD
 
-#: A small plastic cylinder (μ = 0.5 is reached at the second step): Newton iterates, and the
-#: PIV query, the law's state and γ carry over from step to step.
-CONSTANT = """\
-[mesh]
-kind = "cylinder"
-diameter = 0.011
-height = 0.022
-cell = "hexahedron"
-size = {size}
-[material]
-shear_modulus = 2.6e6
-poisson = 0.3
-[loading]
-confining = 100e3
-axial_strain = 0.02
-steps = {steps}
-[solver]
-linear = "{linear}"
-[provider]
-name = "constant"
-mu = 0.5
-beta = 0.1
-[output]
-checkpoint = true
-"""
+def constant(size: float, steps: int, linear: str) -> str:
+    """A small plastic cylinder (μ = 0.5 is reached at the second step): Newton iterates, and
+    the PIV query, the law's state and γ carry over from step to step."""
+    return (small_triaxial_text(size=size, axial_strain=0.02, steps=steps, beta=0.1, mu=0.5,
+                                output="checkpoint = true\n") + f'[solver]\nlinear = "{linear}"\n')
+
 
 #: Two bricks, each with its live cell of 60 spheres; plastic from the second step.
-LIVE = """\
-[mesh]
-kind = "box"
-lengths = [0.01, 0.01, 0.02]
-cells = [1, 1, 2]
-[material]
-shear_modulus = 2.6e6
-poisson = 0.3
-[loading]
-confining = 100e3
-axial_strain = 0.03
-steps = 3
-[provider]
-name = "live"
-particles = 60
-[provider.fallback]
-name = "constant"
-mu = 0.9
-beta = 0.1
-[output]
-checkpoint = true
-"""
+LIVE = live_box(lengths=[0.01, 0.01, 0.02], cells=[1, 1, 2], axial_strain=0.03, steps=3,
+                provider="particles = 60\n", output="checkpoint = true\n")
 
-CASES = {"constant": CONSTANT.format(size=0.004, steps=5, linear="mumps"),
-         "gamg": CONSTANT.format(size=0.004, steps=5, linear="gamg"),
+CASES = {"constant": constant(size=0.004, steps=5, linear="mumps"),
+         "gamg": constant(size=0.004, steps=5, linear="gamg"),
          "live": LIVE}
 
 
@@ -242,7 +203,7 @@ def test_a_stopped_run_of_the_python_api_goes_on_from_its_checkpoint(shared_tmp,
 def test_ctrl_c_keeps_the_run_and_restart_finishes_it(tmp_path):
     """A real interrupt (SIGINT to the command's process group) after a few checkpoints."""
     # long enough that the interrupt comes in the middle on an idle machine too
-    (tmp_path / "run.toml").write_text(CONSTANT.format(size=0.006, steps=100, linear="mumps"))
+    (tmp_path / "run.toml").write_text(constant(size=0.006, steps=100, linear="mumps"))
     os.chdir(tmp_path)
     assert cli.main(["triaxial", "run.toml", "--out", "whole"]) == 0
 
