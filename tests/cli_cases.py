@@ -39,6 +39,17 @@ MPIRUN = ("mpirun", "--allow-run-as-root", "--oversubscribe")
 #: The names the launcher's process may have (Open MPI 5's mpirun runs prterun).
 LAUNCHERS = (b"mpirun", b"mpiexec", b"orterun", b"prterun", b"prte")
 
+#: The material and the load of the test configurations below (Hostun-like sand at 100 kPa).
+_MATERIAL_AND_LOADING = """\
+[material]
+shear_modulus = 2.6e6
+poisson = 0.3
+[loading]
+confining = 100e3
+axial_strain = {axial_strain}
+steps = {steps}
+"""
+
 #: ``demos/triaxial_constant.toml`` made small (a few seconds on one core).
 SMALL_TRIAXIAL = """\
 [mesh]
@@ -47,13 +58,7 @@ diameter = 0.011
 height = 0.022
 cell = "hexahedron"
 size = {size}
-[material]
-shear_modulus = 2.6e6
-poisson = 0.3
-[loading]
-confining = 100e3
-axial_strain = {axial_strain}
-steps = {steps}
+""" + _MATERIAL_AND_LOADING + """\
 [provider]
 name = "constant"
 mu = {mu}
@@ -69,13 +74,7 @@ LIVE_BOX = """\
 kind = "box"
 lengths = {lengths}
 cells = {cells}
-[material]
-shear_modulus = 2.6e6
-poisson = 0.3
-[loading]
-confining = 100e3
-axial_strain = {axial_strain}
-steps = {steps}
+""" + _MATERIAL_AND_LOADING + """\
 [provider]
 name = "live"
 {provider}[provider.fallback]
