@@ -149,12 +149,9 @@ class LiveCellField:
         self.pinned = int(self.commits)
         rank = 0 if self.comm is None else self.comm.rank
         if rank == 0 and self.checkpoint is not None and self.checkpoint.is_dir():
-            import shutil
+            from granular_ms.semiconcurrent.farm import remove_sets
 
-            keep = f"step_{self.pinned:06d}"
-            for old in self.checkpoint.glob("step_*"):
-                if old.is_dir() and old.name < keep:
-                    shutil.rmtree(old, ignore_errors=True)
+            remove_sets(self.checkpoint, [self.pinned])
 
     def resume(self, state: dict) -> None:
         """Start, at the first query, from the cells' set named by ``state`` (what

@@ -177,7 +177,7 @@ class Farm:
         while writing keeps the previous complete set. Each cell is written by its ``save(path)``
         (``cell_<id>.npz``). Returns the step directory."""
         directory = Path(directory)
-        name = f"step_{int(step):06d}"
+        name = set_name(step)
         where = directory / name
         if self.rank == 0:
             where.mkdir(parents=True, exist_ok=True)
@@ -197,10 +197,7 @@ class Farm:
             atomic_write(where / "farm.json", lambda fh: fh.write(json.dumps(state, indent=1)), text=True)
             atomic_write(directory / "latest.json",
                          lambda fh: fh.write(json.dumps({"step": int(step), "directory": name})), text=True)
-            kept = {name} if keep is None else {name, f"step_{int(keep):06d}"}
-            for old in directory.glob("step_*"):
-                if old.name not in kept and old.is_dir():
-                    shutil.rmtree(old, ignore_errors=True)
+            remove_sets(directory, [step] if keep is None else [step, keep])
         self._barrier()
         return where
 
@@ -241,6 +238,19 @@ class Farm:
             self.comm.Barrier()
 
 
+def set_name(step: int) -> str:
+    """The directory of the cells' set of ``step`` (accepted steps) in a checkpoint directory."""
+    return f"step_{int(step):06d}"
+
+
+def remove_sets(directory: Path, keep) -> None:
+    """Remove the cells' sets in ``directory`` but those of the steps ``keep`` (one process)."""
+    kept = {set_name(k) for k in keep}
+    for old in Path(directory).glob("step_*"):
+        if old.name not in kept and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+
+
 def _read_set(directory: Path, step: int | None) -> dict:
     """The set :meth:`Farm.restore` reads (the latest, or that of ``step``), every file it
     names checked to be there and readable: a missing or damaged one is an
@@ -250,7 +260,7 @@ def _read_set(directory: Path, step: int | None) -> dict:
     if step is None:
         latest = read_json(directory / "latest.json", ("step", "directory"))
     else:
-        latest = {"step": int(step), "directory": f"step_{int(step):06d}"}
+        latest = {"step": int(step), "directory": set_name(step)}
     where = directory / str(latest["directory"])
     if not where.is_dir():
         raise InputError(f"{where}: no such cell checkpoint set (the grain cells of step "
