@@ -56,6 +56,7 @@ from granular_ms.atomic import atomic_write
 from granular_ms.errors import ComputationError, InputError
 from granular_ms.jsonfile import read_json
 from granular_ms.npzformat import finite, open_npz, save_npz
+from granular_ms.step_sets import LATEST, name_latest, remove_sets, set_name
 from granular_ms.workflows.parallel import on_root
 
 log = logging.getLogger(__name__)
@@ -64,7 +65,6 @@ FORMAT = "granular-ms-triaxial-checkpoint"
 FORMAT_VERSION = 1
 #: The checkpoints' directory in the output directory.
 DIRECTORY = "restart"
-LATEST = "latest.json"
 RUN_JSON = "run.json"
 #: Keys of a step record (:class:`~granular_ms.continuum.triaxial.StepRecord`) and their types.
 RECORD_KEYS = {"step": int, "eps_a": float, "eps_v": float, "eps_s": float, "p": float, "q": float,
@@ -93,16 +93,12 @@ def config_digest(config) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _step_name(step: int) -> str:
-    return f"step_{int(step):06d}"
-
-
 def _rank_file(where: Path, rank: int) -> Path:
     return where / f"rank_{int(rank):04d}.npz"
 
 
 def _fields_file(directory: Path, step: int, rank: int) -> Path:
-    return directory / "fields" / f"{_step_name(step)}.rank_{int(rank):04d}.npz"
+    return directory / "fields" / f"{set_name(step)}.rank_{int(rank):04d}.npz"
 
 
 def _kind(value, kind) -> bool:
@@ -172,9 +168,9 @@ def inspect(directory: str | os.PathLike, digest: str | None = None, ranks: int 
     directory = Path(directory)
     latest = read_json(directory / LATEST, ("step", "directory"), RestartError)
     step = latest["step"]
-    if not _kind(step, int) or step < 1 or latest["directory"] != _step_name(step):
+    if not _kind(step, int) or step < 1 or latest["directory"] != set_name(step):
         raise RestartError(f"{directory / LATEST}: names no checkpoint step ({latest})")
-    where = directory / _step_name(step)
+    where = directory / set_name(step)
     path = where / RUN_JSON
     run = read_json(path, RUN_KEYS, RestartError)
     if run["format"] != FORMAT or run["format_version"] != FORMAT_VERSION:
@@ -246,7 +242,7 @@ class Checkpoints:
     def save(self, solver, step: int) -> None:
         """Write the checkpoint of the accepted load step ``step`` (collective)."""
         comm, rank = solver.comm, solver.comm.rank
-        where = self.directory / _step_name(step)
+        where = self.directory / set_name(step)
 
         def make_directory():
             try:
@@ -273,14 +269,11 @@ class Checkpoints:
                    "elapsed": self.elapsed(), "state": list(solver.state)}
             try:
                 atomic_write(where / RUN_JSON, lambda fh: fh.write(json.dumps(run, indent=1)), text=True)
-                atomic_write(self.directory / LATEST, lambda fh: fh.write(
-                    json.dumps({"step": int(step), "directory": where.name})), text=True)
+                name_latest(self.directory, step)
             except OSError as exc:
                 raise CheckpointWriteError(f"checkpoint {where}: could not be written: "
                                            f"{exc.strerror or exc}") from None
-            for old in self.directory.glob("step_*"):
-                if old.is_dir() and old.name != where.name:
-                    shutil.rmtree(old, ignore_errors=True)
+            remove_sets(self.directory, [step])
 
         on_root(comm, write_run, f"writing {where / RUN_JSON}")
         hook = getattr(self.field, "checkpoint_written", None)
@@ -325,16 +318,16 @@ class Checkpoints:
             except InputError as exc:  # any other unreadable input: a checkpoint that cannot be continued
                 raise RestartError(str(exc)) from None
             if run["dolfinx"] != compat.DOLFINX_VERSION:
-                raise RestartError(f"{self.directory / _step_name(run['step']) / RUN_JSON}: written "
+                raise RestartError(f"{self.directory / set_name(run['step']) / RUN_JSON}: written "
                                    f"with dolfinx {run['dolfinx']}; this is dolfinx {compat.DOLFINX_VERSION}")
             if sorted(run["state"]) != sorted(solver.state):
-                raise RestartError(f"{self.directory / _step_name(run['step']) / RUN_JSON}: the state "
+                raise RestartError(f"{self.directory / set_name(run['step']) / RUN_JSON}: the state "
                                    f"variables {run['state']} are not the law's ({', '.join(solver.state)})")
             return run
 
         run = on_root(comm, read_run, f"reading the checkpoint in {self.directory}")
         step = run["step"]
-        path = _rank_file(self.directory / _step_name(step), comm.rank)
+        path = _rank_file(self.directory / set_name(step), comm.rank)
         error, arrays = None, None
         try:
             arrays = _check_rank_file(path, step, comm.rank, comm.size, run["state"])

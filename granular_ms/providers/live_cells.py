@@ -149,7 +149,7 @@ class LiveCellField:
         self.pinned = int(self.commits)
         rank = 0 if self.comm is None else self.comm.rank
         if rank == 0 and self.checkpoint is not None and self.checkpoint.is_dir():
-            from granular_ms.semiconcurrent.farm import remove_sets
+            from granular_ms.step_sets import remove_sets
 
             remove_sets(self.checkpoint, [self.pinned])
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -30,6 +29,7 @@ import numpy as np
 from granular_ms.atomic import atomic_write
 from granular_ms.errors import InputError
 from granular_ms.semiconcurrent.cell import CellAnswer, GrainCell
+from granular_ms.step_sets import LATEST, name_latest, remove_sets, set_name
 
 log = logging.getLogger(__name__)
 
@@ -195,8 +195,7 @@ class Farm:
                      "load": self.load.tolist(),
                      "answers": {str(k): list(v) for k, v in answers.items()}, "extra": extra or {}}
             atomic_write(where / "farm.json", lambda fh: fh.write(json.dumps(state, indent=1)), text=True)
-            atomic_write(directory / "latest.json",
-                         lambda fh: fh.write(json.dumps({"step": int(step), "directory": name})), text=True)
+            name_latest(directory, step)
             remove_sets(directory, [step] if keep is None else [step, keep])
         self._barrier()
         return where
@@ -238,19 +237,6 @@ class Farm:
             self.comm.Barrier()
 
 
-def set_name(step: int) -> str:
-    """The directory of the cells' set of ``step`` (accepted steps) in a checkpoint directory."""
-    return f"step_{int(step):06d}"
-
-
-def remove_sets(directory: Path, keep) -> None:
-    """Remove the cells' sets in ``directory`` but those of the steps ``keep`` (one process)."""
-    kept = {set_name(k) for k in keep}
-    for old in Path(directory).glob("step_*"):
-        if old.name not in kept and old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
-
-
 def _read_set(directory: Path, step: int | None) -> dict:
     """The set :meth:`Farm.restore` reads (the latest, or that of ``step``), every file it
     names checked to be there and readable: a missing or damaged one is an
@@ -258,7 +244,7 @@ def _read_set(directory: Path, step: int | None) -> dict:
     from granular_ms.jsonfile import read_json
 
     if step is None:
-        latest = read_json(directory / "latest.json", ("step", "directory"))
+        latest = read_json(directory / LATEST, ("step", "directory"))
     else:
         latest = {"step": int(step), "directory": set_name(step)}
     where = directory / str(latest["directory"])
