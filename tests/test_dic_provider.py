@@ -246,6 +246,18 @@ def test_the_band_goes_on_along_its_plane_beyond_the_measured_region():
         _field(extend="sideways")
 
 
+def test_the_slab_extension_is_the_fitted_slab_inside_the_measured_region_too():
+    c, band, point, normal = _dipping_band_elements()
+    slab = _field(centres=c, in_band=band, extend="slab")
+    p, n, half = slab.plane
+    rng = np.random.default_rng(3)
+    x = np.column_stack([rng.uniform(-0.004, 0.004, (3000, 2)), rng.uniform(0.0, 0.016, 3000)])
+    assert np.array_equal(slab.band_of(x), np.abs((x - p) @ n) <= half)
+    # the element centres of the band lie in the slab, the others (but for its staircase) not
+    assert slab.band_of(c)[band].all()
+    assert slab.band_of(c)[~band].mean() < 0.1
+
+
 def test_the_band_law_takes_the_band_points_and_plane_and_switches_on_with_the_band():
     from granular_ms.settings import Material, SolverOptions
     from granular_ms.workflows.experiment_multiscale import SlipOnceFormed, band_slip_law

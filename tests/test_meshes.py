@@ -112,6 +112,34 @@ def test_tet_cylinder_volume_and_areas_converge():
     assert 0 < deficits[1] < deficits[0] / 2.5
 
 
+@pytest.mark.parametrize("dip, thickness", [(50.0, 0.003), (40.0, 0.002)])
+def test_banded_cylinder_has_the_band_faces_as_element_faces(dip, thickness):
+    """Every element lies wholly on one side of each band face; the band holds the slab's volume."""
+    a = math.radians(dip)
+    normal = np.array([math.sin(a) * math.cos(0.5), math.sin(a) * math.sin(0.5), math.cos(a)])
+    point = np.array([0.0002, -0.0001, 0.5 * H])
+    tagged = meshes.cylinder(MPI.COMM_WORLD, D, H, 0.002, "tetrahedron", band=(point, normal, thickness))
+    mesh = tagged.mesh
+    nodes = compat.geometry_dofs(mesh)[: compat.num_owned_cells(mesh)]
+    x = mesh.geometry.x
+    d = (x[nodes] - point) @ normal  # (cells, 4) signed distances to the mid-plane
+    tol = 1e-9
+    for face in (-0.5 * thickness, 0.5 * thickness):
+        above, below = (d >= face - tol).all(axis=1), (d <= face + tol).all(axis=1)
+        assert (above | below).all()
+    inside = (np.abs(d) <= 0.5 * thickness + tol).all(axis=1)
+    vol = np.abs(np.linalg.det(x[nodes[:, 1:]] - x[nodes[:, :1]])) / 6.0
+    band_volume = MPI.COMM_WORLD.allreduce(float(vol[inside].sum()))
+    # the band meets only the membrane: its section of the cylinder is an ellipse of area πR²/n_z
+    assert band_volume == pytest.approx(thickness * math.pi * R**2 / normal[2], rel=0.03)
+    assert volume(tagged) == pytest.approx(math.pi * R**2 * H, rel=0.02)
+    a_ = areas(tagged)
+    assert a_[BOTTOM] == pytest.approx(math.pi * R**2, rel=0.03)
+    assert a_[TOP] == pytest.approx(math.pi * R**2, rel=0.03)
+    with pytest.raises(ValueError, match="tetrahedron"):
+        meshes.cylinder(MPI.COMM_WORLD, D, H, 0.002, "hexahedron", band=(point, normal, thickness))
+
+
 # --------------------------------------------------------------------------- boxes and grids
 
 

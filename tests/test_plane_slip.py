@@ -84,28 +84,47 @@ def test_simple_shear_with_zero_dilation_holds_the_normal_stress():
     assert np.linalg.norm(tau) == pytest.approx(mu_p * SIGMA_C, rel=1e-12)
 
 
-def _fd_tangent(sigma, deps, mu_p, delta, h=1e-8):
+def _fd_tangent(sigma, deps, mu_p, delta, h=1e-8, viscosity=0.0):
     out = np.zeros((6, 6))
     for j in range(6):
         e = np.zeros(6)
         e[j] = h
-        plus = ps.return_map(sigma, deps + e, N, mu_p, delta, K, G, tangent=False)[0]
-        minus = ps.return_map(sigma, deps - e, N, mu_p, delta, K, G, tangent=False)[0]
+        plus = ps.return_map(sigma, deps + e, N, mu_p, delta, K, G, tangent=False, viscosity=viscosity)[0]
+        minus = ps.return_map(sigma, deps - e, N, mu_p, delta, K, G, tangent=False, viscosity=viscosity)[0]
         out[:, j] = (plus - minus)[0] / (2 * h)
     return out
 
 
+@pytest.mark.parametrize("viscosity", [0.0, 0.1 * G])
 @pytest.mark.parametrize("beta", [0.0, 0.1, -0.05, 0.3])
-def test_consistent_tangent_matches_finite_differences(beta):
+def test_consistent_tangent_matches_finite_differences(beta, viscosity):
     rng = np.random.default_rng(7)
     mu = 1.5 + beta
     mu_p, delta = ps.slip_friction(mu, beta), ps.dilation_ratio(beta)
     sigma = to_mandel(np.diag([-SIGMA_C, -SIGMA_C, -3 * SIGMA_C]))[None]
     for _ in range(3):
         deps = (shear(0.1) + to_mandel(rng.normal(size=(3, 3)) * 2e-3))[None]
-        _, _, branch, _, D = ps.return_map(sigma, deps, N, mu_p, delta, K, G)
+        _, _, branch, _, D = ps.return_map(sigma, deps, N, mu_p, delta, K, G, viscosity=viscosity)
         assert branch[0] == ps.SLIP
-        assert np.abs(_fd_tangent(sigma, deps, mu_p, delta) - D[0]).max() < 1e-6 * np.abs(D[0]).max()
+        fd = _fd_tangent(sigma, deps, mu_p, delta, viscosity=viscosity)
+        assert np.abs(fd - D[0]).max() < 1e-6 * np.abs(D[0]).max()
+
+
+@pytest.mark.parametrize("beta", [0.0, 0.1])
+def test_viscosity_leaves_an_overstress_of_eta_dlambda(beta):
+    """With η the step ends at f = η Δλ; the slip is the rate-independent one times H / (H + η)."""
+    mu_p, delta = ps.slip_friction(1.5 + beta, beta), ps.dilation_ratio(beta)
+    sigma = np.tile(-SIGMA_C * np.array([1.0, 1.0, 1.0, 0, 0, 0]), (1, 1))
+    eta = 0.1 * G
+    free = ps.return_map(sigma, shear(0.2)[None], N, mu_p, delta, K, G)
+    s, dlam, branch, _, _ = ps.return_map(sigma, shear(0.2)[None], N, mu_p, delta, K, G, viscosity=eta)
+    assert branch[0] == ps.SLIP
+    sn, tau = traction(s[0])
+    assert np.linalg.norm(tau) + mu_p * sn == pytest.approx(eta * dlam[0], rel=1e-10)
+    H = G + mu_p * delta * (K + 4 * G / 3)
+    assert dlam[0] == pytest.approx(free[1][0] * H / (H + eta), rel=1e-12)
+    with pytest.raises(ValueError, match="viscosity"):
+        ps.return_map(sigma, shear(0.2)[None], N, mu_p, delta, K, G, viscosity=-1.0)
 
 
 def test_apex_makes_the_plane_traction_free_with_its_exact_tangent():
@@ -123,6 +142,30 @@ def test_apex_makes_the_plane_traction_free_with_its_exact_tangent():
         assert a @ t @ b == pytest.approx(0.0, abs=1e-15)
     assert np.abs(_fd_tangent(sigma, deps, mu_p, delta, h=1e-7) - D[0]).max() < 1e-6 * np.abs(D[0]).max()
     assert np.abs(D[0] @ to_mandel(np.outer(N, M) + np.outer(M, N))).max() < 1e-6 * G  # slip is free
+
+
+def test_viscous_apex_keeps_the_share_of_its_trial_traction_with_its_exact_tangent():
+    sigma = to_mandel(np.diag([-SIGMA_C, -SIGMA_C, -3 * SIGMA_C]))[None]
+    mu_p, delta = ps.slip_friction(1.6, 0.1), ps.dilation_ratio(0.1)
+    deps = (to_mandel(0.1 * np.outer(N, N)) + shear(0.01))[None]  # the plane opens
+    eta = 0.1 * G
+    trial = _elastic_trial(sigma, deps)
+    s, _, branch, _, D = ps.return_map(sigma, deps, N, mu_p, delta, K, G, apex_regularisation=0.0, viscosity=eta)
+    assert branch[0] == ps.APEX
+    H = G + mu_p * delta * (K + 4 * G / 3)
+    keep = eta / (H + eta)
+    sn, tau = traction(s[0])
+    sn_tr, tau_tr = traction(trial[0])
+    assert sn == pytest.approx(keep * sn_tr, rel=1e-10)
+    assert np.allclose(tau, keep * tau_tr, rtol=1e-10, atol=1e-9 * SIGMA_C)
+    fd = _fd_tangent(sigma, deps, mu_p, delta, h=1e-7, viscosity=eta)
+    assert np.abs(fd - D[0]).max() < 1e-6 * np.abs(D[0]).max()
+
+
+def _elastic_trial(sigma, deps):
+    from granular_ms.continuum.drucker_prager import elastic_stiffness
+
+    return sigma + np.einsum("ij,kj->ki", elastic_stiffness(K, G), deps)
 
 
 def test_elastic_step_gives_the_elastic_stiffness():

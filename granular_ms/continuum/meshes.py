@@ -284,8 +284,33 @@ def _layered_tet_cylinder(gmsh, radius: float, height: float, size: float) -> li
     return [tag for dim, tag in extruded if dim == 3]
 
 
+def _banded_tet_cylinder(gmsh, radius: float, height: float, band) -> list[int]:
+    """The cylinder cut by the two faces of a planar band (``(point, normal, thickness)``, m):
+    three or more volumes whose shared faces are the band's, meshed together."""
+    point, normal, thickness = band
+    normal = np.asarray(normal, float) / np.linalg.norm(normal)
+    if normal[2] < 0.0:
+        normal = -normal
+    occ = gmsh.model.occ
+    cylinder_ = occ.addCylinder(0.0, 0.0, 0.0, 0.0, 0.0, height, radius)
+    clip = occ.addCylinder(0.0, 0.0, 0.0, 0.0, 0.0, height, radius)
+    reach = 4.0 * max(radius, height)  # a slab wider than the specimen in every direction
+    slab = occ.addBox(-reach, -reach, -0.5 * thickness, 2.0 * reach, 2.0 * reach, thickness)
+    axis = np.cross([0.0, 0.0, 1.0], normal)
+    if np.linalg.norm(axis) > 1e-12:  # turn the slab's normal from z to the band's
+        occ.rotate([(3, slab)], 0.0, 0.0, 0.0, *axis, math.acos(min(1.0, normal[2])))
+    occ.translate([(3, slab)], *np.asarray(point, float))
+    inside, _ = occ.intersect([(3, slab)], [(3, clip)])
+    if not inside:
+        raise ValueError(f"the band (point {list(point)}, normal {normal.tolist()}) misses the cylinder")
+    occ.fragment([(3, cylinder_)], inside)
+    occ.synchronize()
+    return [tag for _, tag in gmsh.model.getEntities(3)]
+
+
 def cylinder(
-    comm, diameter: float, height: float, size: float, cell: str = "hexahedron", rank: int = 0
+    comm, diameter: float, height: float, size: float, cell: str = "hexahedron", rank: int = 0,
+    band=None,
 ) -> TaggedMesh:
     """Cylindrical specimen, axis z from z = 0 to ``height``, centred on x = y = 0.
 
@@ -296,6 +321,11 @@ def cylinder(
     split into tetrahedra, so that the lateral facets are vertical. The gmsh model is built on
     ``rank`` and distributed over ``comm``; the facet tags come from :func:`tag_boundaries`, as
     for every mesh.
+
+    ``band = (point, normal, thickness)`` (m; tetrahedra only): the two faces of a planar band
+    are element faces, so that every element lies wholly in the band or wholly outside it (a
+    slip-plane band law needs it, :mod:`granular_ms.continuum.plane_slip`). The disk is then
+    not extruded, and the lateral facets are not vertical.
     """
     diameter = _positive("diameter", diameter)
     height = _positive("height", height)
@@ -305,6 +335,12 @@ def cylinder(
         raise ValueError(f"rank: expected an integer in [0, {comm.size}), found {rank!r}")
     radius = 0.5 * diameter
     dimensions = {"diameter": diameter, "height": height, "size": size}
+    if band is not None:
+        if cell != "tetrahedron":
+            raise ValueError("cylinder: a band needs cell='tetrahedron'")
+        thickness = _positive("band thickness", band[2])
+        dimensions["band"] = {"point": [float(v) for v in band[0]], "normal": [float(v) for v in band[1]],
+                              "thickness": thickness}
 
     with dolfinx.common.Timer("granular-ms: mesh cylinder"):
         error = None
@@ -314,9 +350,12 @@ def cylinder(
             options = {} if cell == "hexahedron" else {"Mesh.MeshSizeMax": size}
             try:
                 gmsh = session.enter_context(_gmsh_model(f"granular-ms-cylinder-{cell}", options))
-                volumes = (_ogrid_cylinder if cell == "hexahedron" else _layered_tet_cylinder)(
-                    gmsh, radius, height, size
-                )
+                if band is not None:
+                    volumes = _banded_tet_cylinder(gmsh, radius, height, band)
+                else:
+                    volumes = (_ogrid_cylinder if cell == "hexahedron" else _layered_tet_cylinder)(
+                        gmsh, radius, height, size
+                    )
                 gmsh.model.addPhysicalGroup(3, volumes, SPECIMEN)
                 gmsh.model.mesh.generate(3)
                 types = list(gmsh.model.mesh.getElementTypes(3))

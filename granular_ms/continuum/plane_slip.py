@@ -36,13 +36,22 @@ Drucker–Prager's deviator does,
     Δλ = f^tr / H,   τ = (1 − GΔλ/|τ^tr|) τ^tr,   σ_n = σ_n^tr − δ M Δλ,
 
 valid while |τ| ≥ 0, that is unless G σ_n^tr > δ M |τ^tr| (decided a priori, like
-Drucker–Prager's apex). There (the **apex**: the plane opens, or the return would overshoot
-its shear) the plane becomes traction free: Δε^p = sym(j⊗n) with j = τ^tr/G + (σ_n^tr/M) n,
+Drucker–Prager's apex). There (the **apex**: the plane opens, or the return would
+overshoot its shear) the plane becomes traction free: Δε^p = sym(j⊗n) with j = τ^tr/G + (σ_n^tr/M) n,
 which cancels t^tr, the stress in the plane staying elastic.
+
+**Viscous regularisation** (``viscosity`` η ≥ 0, Pa). A slab of points that all slip at a
+frozen μ_p leaves the share of the slip across its thickness free: the tangent is singular
+along g(x·n)(s + δn) wherever the mesh can hold such a field (exactly so when the band's faces
+are element faces). An overstress ηΔλ over the step, f − ηΔλ = 0 at the end of it (Perzyna's
+law with the load step as its time), makes that share determinate: Δλ = f^tr/(H + η). The
+stress then keeps the share η/(H + η) of its excess over the rate-independent return
+(Duvaut–Lions' form of the same law), and so does an opening point's, whose plane would
+otherwise open at no cost. η = 0 is the rate-independent law.
 
 **Tangent** (``D[k, i, j] = ∂σ_i/∂ε_j``, Mandel): on the cone the consistent tangent
 
-    D = D^e − (D^e r)(D^e a)ᵀ / H − (4G² Δλ / |τ^tr|) W Wᵀ,
+    D = D^e − (D^e r)(D^e a)ᵀ / (H + η) − (4G² Δλ / |τ^tr|) W Wᵀ,
 
 with r = sym(s⊗n) + δ n⊗n (flow), a = sym(s⊗n) + μ_p n⊗n (yield gradient) and
 W = sym(w⊗n), w = n × s (the turn of s within the plane); at the apex the exact
@@ -113,7 +122,7 @@ def _in_plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
-               apex_regularisation: float = APEX_REGULARISATION):
+               apex_regularisation: float = APEX_REGULARISATION, viscosity=0.0):
     """Stress update of the plane law at n points (module docstring).
 
     Args:
@@ -122,6 +131,7 @@ def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
         mu_p: plane friction ≥ 0, delta: dilation ratio; scalars or ``(n,)``; G + μ_p δ M > 0.
         K, G: moduli, Pa, scalars or ``(n,)``.
         tangent: also return the consistent tangent ``(n, 6, 6)``.
+        viscosity: overstress modulus η ≥ 0 of the viscous regularisation, Pa, scalar or ``(n,)``.
 
     Returns:
         ``(stress, dlambda, branch, plastic_strain_increment, tangent or None)``.
@@ -131,11 +141,14 @@ def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
     deps = np.asarray(deps, float)
     nrm = np.broadcast_to(np.asarray(normal, float), (n_pts, 3))
     nrm = nrm / np.linalg.norm(nrm, axis=1)[:, None]
-    mu_p, delta, K, G = (np.broadcast_to(np.asarray(x, float), (n_pts,)) for x in (mu_p, delta, K, G))
+    mu_p, delta, K, G, eta = (np.broadcast_to(np.asarray(x, float), (n_pts,))
+                              for x in (mu_p, delta, K, G, viscosity))
     M = K + 4.0 * G / 3.0
     H = G + mu_p * delta * M
     if np.any(H <= 0.0):
         raise ValueError("plane slip: G + mu_p delta (K + 4G/3) must be > 0 (dilation ratio too contractive)")
+    if np.any(eta < 0.0):
+        raise ValueError("plane slip: the viscosity must be >= 0")
 
     sigma_tr = sigma_old + _elastic(K, G, deps)
     t = np.einsum("kij,kj->ki", from_mandel(sigma_tr), nrm)
@@ -156,10 +169,12 @@ def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
     s = np.where((tau_norm > 0.0)[:, None], tau / safe[:, None], 0.0)
     S = sym_dyad(s, nrm)
     N = sym_dyad(nrm, nrm)
-    dlam = np.where(slip, f / H, 0.0)
+    dlam = np.where(slip, f / (H + eta), 0.0)
     r = S + delta[:, None] * N
     deps_p = dlam[:, None] * r
-    jump = tau / G[:, None] + (sn / M)[:, None] * nrm
+    # the viscous share of the return: the stress keeps η/(H + η) of its trial excess
+    keep = eta / (H + eta)
+    jump = (1.0 - keep)[:, None] * (tau / G[:, None] + (sn / M)[:, None] * nrm)
     deps_p = np.where(apex[:, None], sym_dyad(jump, nrm), deps_p)
     stress = sigma_tr - _elastic(K, G, deps_p)
     if not tangent:
@@ -174,16 +189,17 @@ def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
         Dr = _elastic(K[k], G[k], r[k])
         Da = _elastic(K[k], G[k], S[k] + mu_p[k, None] * N[k])
         turn = 4.0 * G[k] ** 2 * dlam[k] / safe[k]
-        D[k] = (De[k] - np.einsum("ki,kj->kij", Dr, Da) / H[k, None, None]
+        D[k] = (De[k] - np.einsum("ki,kj->kij", Dr, Da) / (H[k] + eta[k])[:, None, None]
                 - turn[:, None, None] * np.einsum("ki,kj->kij", W, W))
     if apex.any():
         k = apex
         t1, t2 = _in_plane_basis(nrm[k])
         V1, V2 = sym_dyad(t1, nrm[k]), sym_dyad(t2, nrm[k])
         DN = _elastic(K[k], G[k], N[k])
-        D[k] = ((1.0 + apex_regularisation) * De[k]
+        free = ((1.0 + apex_regularisation) * De[k]
                 - 4.0 * G[k, None, None] * (np.einsum("ki,kj->kij", V1, V1) + np.einsum("ki,kj->kij", V2, V2))
                 - np.einsum("ki,kj->kij", DN, DN) / M[k, None, None])
+        D[k] = (1.0 - keep[k, None, None]) * free + keep[k, None, None] * De[k]
     return stress, dlam, branch, deps_p, D
 
 
@@ -210,7 +226,7 @@ class BandSlip(MaterialLaw):
     (before the band forms) every point is Drucker–Prager. Both take the provider's μ and β;
     the plane maps them to μ_p and δ (:func:`slip_friction`, :func:`dilation_ratio`). The
     tangent is the full Mandel matrix; ``tangent`` is Drucker–Prager's kind (the plane's is
-    always consistent).
+    always consistent); ``viscosity`` is the plane's overstress modulus η, Pa (:func:`return_map`).
     """
 
     name = "band-slip"
@@ -219,13 +235,16 @@ class BandSlip(MaterialLaw):
     output_fields = ("mu", "beta")
 
     def __init__(self, bulk: float, shear: float, band_of, normal, tangent: str = "consistent",
-                 active: bool = True):
+                 active: bool = True, viscosity: float = 0.0):
         if tangent not in TANGENTS:
             raise ValueError(f"unknown tangent {tangent!r}; expected one of {TANGENTS}")
         normal = np.asarray(normal, float)
         if normal.shape != (3,) or not np.linalg.norm(normal) > 0:
             raise ValueError(f"band slip: the normal must be a non-zero 3-vector, found {normal!r}")
+        if not float(viscosity) >= 0.0:
+            raise ValueError(f"band slip: the viscosity must be >= 0, found {viscosity!r}")
         self.bulk, self.shear, self.tangent = float(bulk), float(shear), tangent
+        self.viscosity = float(viscosity)
         self.band_of = band_of
         self.normal = normal / np.linalg.norm(normal)
         self.active = bool(active)
@@ -254,7 +273,7 @@ class BandSlip(MaterialLaw):
         if band.any():
             b = beta[band]
             s, _, _, dp, Db = return_map(sigma[band], deps[band], self.normal, slip_friction(mu[band], b),
-                                         dilation_ratio(b), self.bulk, self.shear)
+                                         dilation_ratio(b), self.bulk, self.shear, viscosity=self.viscosity)
             stress[band], D[band], deps_p[band] = s, Db, dp
         return stress, D, {"plastic_strain": state["plastic_strain"] + deps_p}
 
@@ -267,6 +286,7 @@ class BandSlip(MaterialLaw):
 
     def describe(self) -> dict:
         return {"name": self.name, "tangent": self.tangent, "normal": self.normal.tolist(),
+                "viscosity": self.viscosity,
                 "band_points": None if self.mask is None else int(self.mask.sum())}
 
 

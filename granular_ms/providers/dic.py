@@ -41,8 +41,9 @@ from granular_ms.providers.base import Drive, PointQuery, driving_gamma
 log = logging.getLogger(__name__)
 
 FRAMES = ("specimen", "dic")
-#: How the band goes on beyond the measured region: along its fitted plane, or as the nearest element.
-EXTENSIONS = ("plane", "nearest")
+#: Where a point follows the band curve beyond the measured region: within the band's fitted
+#: plane and thickness, or as its nearest element; ``"slab"``: within the fitted slab everywhere.
+EXTENSIONS = ("plane", "nearest", "slab")
 #: How the band curve starts at the localisation stage (:class:`DicField`).
 ONSETS = ("jump", "linear")
 
@@ -82,7 +83,8 @@ class DicField:
             the stress measured at a scan lies on the cone of the increment ending there; the
             start-of-step value would lag the curves by a step. Global drive only; the field
             then remembers the γ of the last step it was asked about (one field per run).
-        extend: the band beyond the measured region, ``"plane"`` or ``"nearest"`` (:meth:`band_of`).
+        extend: the band beyond the measured region, ``"plane"`` or ``"nearest"``, or
+            ``"slab"``: the fitted slab everywhere (:meth:`band_of`).
         onset: ``"jump"``: the band curve steps, where the localisation increment starts, from
             the homogeneous β to that increment's band β (the band carried the whole increment)
             and holds it to the increment's end; ``"linear"``: linear from the homogeneous β.
@@ -150,7 +152,7 @@ class DicField:
         # one DIC element: the median distance between neighbouring centres
         spacing = float(np.median(self._tree.query(centres, k=2)[0][:, 1])) if len(centres) > 1 else 0.0
         object.__setattr__(self, "_reach", 0.5 * np.sqrt(3.0) * spacing)
-        plane = fit_plane(centres, in_band, spacing) if self.extend == "plane" and spacing > 0 else None
+        plane = fit_plane(centres, in_band, spacing) if self.extend != "nearest" and spacing > 0 else None
         object.__setattr__(self, "_plane", plane)
         flowing = np.ones(n + 1, bool) if self.outside_flowing is None else np.asarray(self.outside_flowing, bool)
         if flowing.shape != (n + 1,):
@@ -165,14 +167,14 @@ class DicField:
     # -- construction ---------------------------------------------------------------------
     @classmethod
     def from_analysis(cls, a, frame: str = "specimen", drive: Drive = "global",
-                      predict: bool = False) -> "DicField":
+                      predict: bool = False, extend: str = "plane") -> "DicField":
         """From a :class:`~granular_ms.dic.analysis.DicAnalysis` in memory."""
         centres = a.specimen.to_local(a.centres) if _frame(frame) == "specimen" else a.centres
         return cls(centres, a.in_band, a.eps_s_global, a.beta_all, a.beta_band, a.beta_outside,
                    float(a.mu_cv), int(a.peak_stage), drive=drive, source="analysis in memory",
                    last_elastic=int(a.calibration.last_elastic_stage),
                    split_stage=int(a.split_stage), outside_flowing=a.outside_flowing,
-                   predict=predict)
+                   predict=predict, extend=extend)
 
     @classmethod
     def from_directory(cls, path: str | Path, frame: str = "specimen",
@@ -262,7 +264,7 @@ class DicField:
         band = self.in_band[idx]
         if self._plane is not None:
             point, normal, half = self._plane
-            beyond = d > self._reach
+            beyond = np.ones(len(points), bool) if self.extend == "slab" else d > self._reach
             band = np.where(beyond, np.abs((points - point) @ normal) <= half, band)
         return band
 
@@ -276,7 +278,7 @@ class DicField:
     @property
     def plane(self) -> tuple[np.ndarray, np.ndarray, float] | None:
         """The band's fitted mid-plane ``(point, unit normal, half-thickness)`` (m), or None
-        (:func:`granular_ms.dic.band.fit_plane`; only with ``extend="plane"``)."""
+        (:func:`granular_ms.dic.band.fit_plane`; not with ``extend="nearest"``)."""
         return self._plane
 
     @property
