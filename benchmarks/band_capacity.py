@@ -2,6 +2,7 @@
 
     python benchmarks/band_capacity.py [--out results/bench] [--quick]
     mpirun -n 2 python benchmarks/band_capacity.py --case 1.57 0.07 1.82 0.318
+    python benchmarks/band_capacity.py --case 1.5 0 2.6 0 --law slip [--viscosity 0.1] [--height 0.03]
 
 The manufactured DIC experiments take the load after localisation from a limit analysis of a
 weak slab between rigid blocks (:func:`granular_ms.dic.slab.slab_q`). This script asks the
@@ -13,6 +14,10 @@ q of the last steps next to the slab limit of the band, its value at β = 0 and 
 flow stress of μ_b, and writes ``band_capacity.json``. The outside at μ = 2.6 (it never
 yields) is the slab analysis's rigid block; the outside at the friction it had at the peak of
 the default set (μ = 1.82, β = 0.318) is what the multiscale model gives it.
+
+``--law slip`` gives the band the slip-plane law instead (:mod:`granular_ms.continuum.plane_slip`,
+overstress modulus ``--viscosity`` times G) on a cylinder whose elements lie wholly in the band
+or out of it (:func:`granular_ms.continuum.meshes.cylinder` with ``band``).
 """
 
 from __future__ import annotations
@@ -39,34 +44,49 @@ class PlanarBand:
 
     drive = "global"
 
-    def __init__(self, mu_band, beta_band, mu_out, beta_out):
+    def __init__(self, mu_band, beta_band, mu_out, beta_out, height: float = HEIGHT):
         a = np.radians(DIP)
         self.normal = np.array([np.sin(a), 0.0, np.cos(a)])
+        self.centre = np.array([0.0, 0.0, 0.5 * height])
         self.values = (mu_band, beta_band, mu_out, beta_out)
+
+    def inside(self, points):
+        """True for points (m) within the band."""
+        return np.abs((np.asarray(points) - self.centre) @ self.normal) <= 0.5 * THICKNESS
 
     def __call__(self, query):
         mu_b, beta_b, mu_o, beta_o = self.values
-        inside = np.abs((np.asarray(query.cell_centres) - [0.0, 0.0, 0.5 * HEIGHT]) @ self.normal) <= 0.5 * THICKNESS
+        inside = self.inside(query.cell_centres)
         return np.where(inside, mu_b, mu_o), np.where(inside, beta_b, beta_o)
 
 
-def run_case(case, divisions: float, comm) -> dict:
+def run_case(case, divisions: float, comm, law: str = "drucker-prager", viscosity: float = 0.1,
+             height: float = HEIGHT) -> dict:
     from granular_ms.continuum import meshes
+    from granular_ms.continuum.plane_slip import BandSlip
     from granular_ms.continuum.triaxial import Loading, Material, SolverOptions, TriaxialSolver
     from granular_ms.dic import slab
 
     t0 = time.perf_counter()
-    tagged = meshes.cylinder(comm, DIAMETER, HEIGHT, DIAMETER / divisions, "tetrahedron")
-    solver = TriaxialSolver(tagged, Material(SHEAR, POISSON), Loading(CONFINING, 0.12, 24),
-                            PlanarBand(*case), SolverOptions(linear="mumps"))
+    field = PlanarBand(*case, height=height)
+    material = Material(SHEAR, POISSON)
+    band, band_law = None, None
+    if law == "slip":
+        band = (field.centre, field.normal, THICKNESS)
+        band_law = BandSlip(material.bulk_modulus, material.shear_modulus, field.inside, field.normal,
+                            viscosity=viscosity * SHEAR)
+    tagged = meshes.cylinder(comm, DIAMETER, height, DIAMETER / divisions, "tetrahedron", band=band)
+    solver = TriaxialSolver(tagged, material, Loading(CONFINING, 0.12, 24), field,
+                            SolverOptions(linear="mumps"), law=band_law)
     try:
         solver.run()
     finally:
         solver.close()
     q = [r.q for r in solver.records]
     mu_b, beta_b, mu_o, beta_o = case
-    return {"mu_band": mu_b, "beta_band": beta_b, "mu_outside": mu_o, "beta_outside": beta_o,
-            "q_last_steps": q[-4:], "q_max": max(q),
+    return {"law": law, "viscosity": viscosity if law == "slip" else None, "height": height,
+            "mu_band": mu_b, "beta_band": beta_b, "mu_outside": mu_o, "beta_outside": beta_o,
+            "q_steps": q, "q_last_steps": q[-4:], "q_max": max(q),
             "slab": float(slab.slab_q(mu_b, beta_b, DIP, CONFINING)),
             "slab_beta_0": float(slab.slab_q(mu_b, 0.0, DIP, CONFINING)),
             "homogeneous": float(slab.homogeneous_q(mu_b, CONFINING)),
@@ -82,15 +102,19 @@ def main(argv=None) -> list[dict]:
     parser.add_argument("--case", nargs=4, type=float, metavar=("MU_B", "BETA_B", "MU_OUT", "BETA_OUT"),
                         help="one case instead of the table")
     parser.add_argument("--divisions", type=float, default=5.5, help="element size = diameter / this")
+    parser.add_argument("--law", choices=("drucker-prager", "slip"), default="drucker-prager",
+                        help="the band's law")
+    parser.add_argument("--viscosity", type=float, default=0.1, help="slip law: overstress modulus / G")
+    parser.add_argument("--height", type=float, default=HEIGHT, help="specimen height, m")
     args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
     cases = [tuple(args.case)] if args.case else (QUICK if args.quick else CASES)
     results = []
     for k, case in enumerate(cases, 1):
-        r = run_case(case, args.divisions, comm)
+        r = run_case(case, args.divisions, comm, args.law, args.viscosity, args.height)
         results.append(r)
         if comm.rank == 0:
-            print(f"[{k}/{len(cases)}] band mu {r['mu_band']:.3f} beta {r['beta_band']:.3f}, outside mu "
+            print(f"[{k}/{len(cases)}] {r['law']} band mu {r['mu_band']:.3f} beta {r['beta_band']:.3f}, outside mu "
                   f"{r['mu_outside']:.3f} beta {r['beta_outside']:.3f}: "
                   f"q at the end {r['q_last_steps'][-1] / 1e3:.1f} kPa, "
                   f"slab {r['slab'] / 1e3:.1f} kPa (beta 0: {r['slab_beta_0'] / 1e3:.1f}), homogeneous "

@@ -69,6 +69,11 @@ LOW_Q_FRACTION = 0.5
 #: The law of the band's points once the band forms: a slip plane on the DIC's band plane
 #: (:class:`granular_ms.continuum.plane_slip.BandSlip`), or Drucker–Prager like the rest.
 BAND_LAWS = ("slip", "drucker-prager")
+#: The slip plane's overstress modulus over G (docs/dic-calibration.md §8): with every band
+#: point slipping, the share of the slip across the band's thickness is otherwise free, and
+#: Newton fails where the band forms; at 0.1 G the overstress of a load step (Δλ ≈ 0.01–0.05)
+#: is 0.1–0.5 % of G, up to a tenth of the band's shear traction.
+SLIP_VISCOSITY = 0.1
 
 
 @dataclass(frozen=True)
@@ -298,7 +303,7 @@ def band_slip_law(dic, material, options):
         raise ValueError("experiment multiscale: band_law 'slip' needs the band's fitted plane, and "
                          "fewer than 3 columns of DIC elements cross the band")
     return BandSlip(material.bulk_modulus, material.shear_modulus, dic.band_of, dic.plane[1],
-                    options.tangent, active=False)
+                    options.tangent, active=False, viscosity=SLIP_VISCOSITY * material.shear_modulus)
 
 
 def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None:
@@ -327,8 +332,10 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
     from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.dic import DicField
 
+    slip = cfg.band_law == "slip"
     if field is None:
-        field = DicField.from_analysis(a, predict=True)
+        # a slip band is the fitted slab, which the cylinder's elements then lie in or out of
+        field = DicField.from_analysis(a, predict=True, extend="slab" if slip else "plane")
     dic = field
     if cfg.drive == "measured-region":
         field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
@@ -349,10 +356,14 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
             _check_size(a, cfg, size, len(sched), comm)
         mesh = {"kind": "cylinder", "diameter": a.specimen.diameter, "height": a.specimen.height,
                 "size": size, "cell": cfg.cell}
-        tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell)
+        band = None
+        if slip and dic.plane is not None and cfg.cell == "tetrahedron":
+            point, normal, half = dic.plane
+            band = (point, normal, 2.0 * half)
+        tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell, band=band)
     material, options = Material(c.shear_modulus, c.poisson), SolverOptions(linear=cfg.linear_solver)
     law = None
-    if cfg.band_law == "slip":
+    if slip:
         law = band_slip_law(dic, material, options)
         field = SlipOnceFormed(field, dic, law)
     run_cfg = RunConfig(mesh=mesh, material=material, loading=loading, solver=options,
