@@ -260,12 +260,15 @@ class DicField:
         ``extend="nearest"``: the nearest element everywhere.
         """
         points = np.asarray(points, float)
+        if self._plane is not None:
+            point, normal, half = self._plane
+            in_slab = np.abs((points - point) @ normal) <= half
+            if self.extend == "slab":
+                return in_slab
         d, idx = self._tree.query(points)
         band = self.in_band[idx]
         if self._plane is not None:
-            point, normal, half = self._plane
-            beyond = np.ones(len(points), bool) if self.extend == "slab" else d > self._reach
-            band = np.where(beyond, np.abs((points - point) @ normal) <= half, band)
+            band = np.where(d > self._reach, in_slab, band)
         return band
 
     def _predicted(self, query: PointQuery) -> float:
