@@ -293,6 +293,9 @@ def _banded_tet_cylinder(gmsh, radius: float, height: float, band) -> list[int]:
         normal = -normal
     occ = gmsh.model.occ
     cylinder_ = occ.addCylinder(0.0, 0.0, 0.0, 0.0, 0.0, height, radius)
+    # the slab is clipped by a copy: intersecting it with the specimen's volume kept
+    # (removeTool=False) meshes differently, and the slip band's runs depend on the mesh
+    # (docs/dic-calibration.md §8)
     clip = occ.addCylinder(0.0, 0.0, 0.0, 0.0, 0.0, height, radius)
     reach = 4.0 * max(radius, height)  # a slab wider than the specimen in every direction
     slab = occ.addBox(-reach, -reach, -0.5 * thickness, 2.0 * reach, 2.0 * reach, thickness)
