@@ -139,6 +139,28 @@ def test_loading_schedule_is_checked():
             Loading(100e3, 0.06, 3, schedule=bad)
 
 
+def test_travel_drive_hands_the_field_the_dic_gamma_at_the_step_end():
+    """Steps of half a stage: each is looked up at the DIC's γ at its end axial strain (linear
+    between the stages), not at the model's own γ; the band forms with the split stage's first
+    step."""
+    from granular_ms.providers.base import PointQuery
+    from granular_ms.providers.dic import DicField
+
+    centres = np.array([[0.0, 0.0, 0.005], [0.0, 0.0, 0.015]])
+    gamma = np.array([0.0, 0.01, 0.02, 0.04])
+    field = DicField(centres, np.array([False, True]), gamma, np.array([0.0, 0.0, 0.2, 0.1]),
+                     np.array([0.0, 0.0, 0.2, 0.0]), np.array([0.0, 0.0, 0.2, 0.2]), 1.2, 2)
+    stage_strains = np.array([0.0, 0.002, 0.004, 0.006])
+    drive = em.TravelDrive(field, np.linspace(0.0, 0.006, 7), stage_strains, gamma)
+    points = centres.copy()
+    for step, g, formed in ((1, 0.005, False), (3, 0.015, False), (4, 0.02, False), (5, 0.03, True)):
+        q = PointQuery(points, points, np.full(2, 0.5), 0.9, step, np.array([[-1, -1, 0], [1, 1, 0.02]]))
+        mu, beta = drive(q)
+        assert beta == pytest.approx([field.curve("beta_outside", g), field.curve("beta_band", g)])
+        assert mu == pytest.approx(beta + 1.2)
+        assert field.formed is formed
+
+
 def test_measured_region_drive_hands_the_field_the_region_gamma():
     from granular_ms.providers.base import PointQuery
     from granular_ms.providers.dic import DicField

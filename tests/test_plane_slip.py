@@ -228,3 +228,47 @@ def test_homogeneous_band_specimen_slips_at_the_slab_limit():
     assert records[-1].q == pytest.approx(expected, rel=1e-6)
     assert records[-2].q == pytest.approx(expected, rel=1e-6)
     assert max(r.newton_iterations for r in records[1:]) <= 4
+
+
+@pytest.mark.mpi
+def test_relaxed_steps_drop_the_overstress_and_keep_the_slab_limit():
+    """The same specimen with an overstress modulus η: solved as it is, it carries more than
+    the slab limit (the overstress η Δλ of every step); each converged step solved again
+    rate-independent (``relax=(0,)``) carries the slab limit again, and the law keeps its η."""
+    from mpi4py import MPI
+
+    from granular_ms.continuum import meshes
+    from granular_ms.continuum.triaxial import TriaxialSolver
+    from granular_ms.providers.constant import ConstantField
+    from granular_ms.settings import Loading, Material
+
+    comm = MPI.COMM_WORLD
+    mu, beta = 1.5, 0.02
+    tagged = meshes.cylinder(comm, 0.011, 0.022, size=0.006, cell="hexahedron")
+    expected = slab_q(mu, beta, 65.0, SIGMA_C)
+    final = {}
+    for relax in ((), (0.0,)):
+        law = ps.BandSlip(K, G, lambda x: np.ones(len(x), bool), N, viscosity=0.1 * G, relax=relax)
+        solver = TriaxialSolver(tagged, Material(G, NU), Loading(SIGMA_C, 0.08, 8), ConstantField(mu, beta),
+                                law=law)
+        try:
+            final[relax] = solver.run()[-1].q
+        finally:
+            solver.close()
+        assert law.viscosity == 0.1 * G
+    assert final[()] > 1.01 * expected
+    assert final[(0.0,)] == pytest.approx(expected, rel=1e-6)
+
+
+def test_relaxations_step_the_viscosity_down_and_restore_it():
+    law = ps.BandSlip(K, G, lambda x: np.ones(len(x), bool), N, viscosity=1e5, relax=(0.5, 0.0))
+    settings = law.relaxations()
+    assert next(settings) == "viscosity 5e+04 Pa" and law.viscosity == 5e4
+    assert next(settings) and law.viscosity == 0.0
+    settings.close()
+    assert law.viscosity == 1e5
+    law.active = False  # before the band forms there is nothing to relax
+    assert list(law.relaxations()) == []
+    for bad in ((0.1, 0.3), (1.0,), (-0.1,)):
+        with pytest.raises(ValueError, match="relax"):
+            ps.BandSlip(K, G, lambda x: x, N, viscosity=1e5, relax=bad)

@@ -237,9 +237,9 @@ EXPERIMENT_OPTIONS = (
            "radius and height); the band itself spans the specimen"),
     Option("elastic_stages", type=T.non_negative_int, help="impose the elastic stages 1..N",
            unset="those whose global DIC dilatancy stays at stage 1's"),
-    Option("drive", choices=("sample", "measured-region"),
+    Option("drive", choices=("sample", "measured-region", "travel"),
            help="PIV look-up by the accumulated gamma of the whole model or of the region the "
-           "DIC measures"),
+           "DIC measures, or by the DIC's gamma at the platen's travel"),
     Option("band_law", choices=("slip", "drucker-prager"),
            help="law of the band's points once it forms: plasticity on a slip plane of the DIC "
            "band's fitted orientation, or Drucker-Prager like the rest"),

@@ -86,6 +86,13 @@ class MaterialLaw:
         D = ufl.as_matrix([[tangent[6 * i + j] for j in range(6)] for i in range(6)])
         return ufl.dot(D, strain)
 
+    def relaxations(self):
+        """Less regularised settings of the law to solve a converged step again with, weakest
+        last: a generator that puts the law in each setting in turn and restores the law's
+        own when closed. The solver keeps the last setting whose Newton iterations converge
+        (:meth:`~granular_ms.continuum.triaxial.TriaxialSolver.run`). None by default."""
+        yield from ()
+
     def problem(self, params: Mapping[str, np.ndarray], label: str, stage: int) -> str | None:
         """What is wrong with the parameters the provider ``label`` answered for load step
         ``stage``, or None. The default refuses non-finite values of the declared parameters."""

@@ -227,6 +227,9 @@ class BandSlip(MaterialLaw):
     the plane maps them to μ_p and δ (:func:`slip_friction`, :func:`dilation_ratio`). The
     tangent is the full Mandel matrix; ``tangent`` is Drucker–Prager's kind (the plane's is
     always consistent); ``viscosity`` is the plane's overstress modulus η, Pa (:func:`return_map`).
+    ``relax`` lists factors of η (decreasing, 0 for the rate-independent plane) that a converged
+    step is solved again with (:meth:`relaxations`): η then only steers Newton to the band's
+    slip, and the state kept has the overstress of the smallest factor that converges.
     """
 
     name = "band-slip"
@@ -235,7 +238,7 @@ class BandSlip(MaterialLaw):
     output_fields = ("mu", "beta")
 
     def __init__(self, bulk: float, shear: float, band_of, normal, tangent: str = "consistent",
-                 active: bool = True, viscosity: float = 0.0):
+                 active: bool = True, viscosity: float = 0.0, relax=()):
         if tangent not in TANGENTS:
             raise ValueError(f"unknown tangent {tangent!r}; expected one of {TANGENTS}")
         normal = np.asarray(normal, float)
@@ -245,6 +248,9 @@ class BandSlip(MaterialLaw):
             raise ValueError(f"band slip: the viscosity must be >= 0, found {viscosity!r}")
         self.bulk, self.shear, self.tangent = float(bulk), float(shear), tangent
         self.viscosity = float(viscosity)
+        self.relax = tuple(float(f) for f in relax)
+        if any(not 0.0 <= f < 1.0 for f in self.relax) or any(np.diff(self.relax) >= 0):
+            raise ValueError(f"band slip: relax must be decreasing factors in [0, 1), found {relax!r}")
         self.band_of = band_of
         self.normal = normal / np.linalg.norm(normal)
         self.active = bool(active)
@@ -277,6 +283,19 @@ class BandSlip(MaterialLaw):
             stress[band], D[band], deps_p[band] = s, Db, dp
         return stress, D, {"plastic_strain": state["plastic_strain"] + deps_p}
 
+    def relaxations(self):
+        """The plane's viscosity times each factor of ``relax`` in turn, while the band slips
+        (the law's own viscosity again once closed)."""
+        if not (self.active and self.viscosity > 0.0):
+            return
+        own = self.viscosity
+        try:
+            for factor in self.relax:
+                self.viscosity = own * factor
+                yield f"viscosity {self.viscosity:.4g} Pa"
+        finally:
+            self.viscosity = own
+
     def problem(self, params, label, stage):
         mu, beta = np.asarray(params["mu"]), np.asarray(params["beta"])
         found = piv_problem(label, mu, beta, stage, self.shear, self.bulk)
@@ -286,7 +305,7 @@ class BandSlip(MaterialLaw):
 
     def describe(self) -> dict:
         return {"name": self.name, "tangent": self.tangent, "normal": self.normal.tolist(),
-                "viscosity": self.viscosity,
+                "viscosity": self.viscosity, "relax": list(self.relax),
                 "band_points": None if self.mask is None else int(self.mask.sum())}
 
 

@@ -358,7 +358,7 @@ class TriaxialSolver:
         record.newton_iterations += its
         record.residuals.append(residuals)
         if ok:
-            self._commit(*done)
+            self._commit(*self._relaxed(done, record))
             return
         self.u.x.array[:] = self.u_committed
         notify(self.field, "rollback")
@@ -373,6 +373,27 @@ class TriaxialSolver:
         mid = 0.5 * (uz_from + uz_to)
         self._advance(uz_from, mid, depth + 1, record)
         self._advance(mid, uz_to, depth + 1, record)
+
+    def _relaxed(self, done, record: StepRecord):
+        """The converged step solved again in each of the law's :meth:`relaxations` in turn,
+        from the last converged state: the state of the last that converges (``done`` if none)."""
+        settings = self.law.relaxations()
+        u_ok = None
+        try:
+            for setting in settings:
+                if u_ok is None:
+                    u_ok = self.u.x.array.copy()
+                ok, its, residuals, trial = self._newton()
+                record.newton_iterations += its
+                if not ok:
+                    self.u.x.array[:] = u_ok
+                    logger.debug("step %d: no convergence relaxed to %s; kept the step before", record.step, setting)
+                    break
+                done, u_ok = trial, self.u.x.array.copy()
+                logger.debug("step %d: converged relaxed to %s", record.step, setting)
+        finally:
+            settings.close()
+        return done
 
     # ------------------------------------------------------------------ outputs of a state
     def reaction(self) -> float:

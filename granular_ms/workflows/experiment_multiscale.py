@@ -62,8 +62,9 @@ log = logging.getLogger(__name__)
 
 #: The FE meshes: the gmsh cylinder, or bricks on the DIC element centroids (the paper's Fig. 9).
 MESHES = ("cylinder", "dic-bricks")
-#: What drives the PIV look-up: the γ of the DIC's measured region, or of the whole sample.
-DRIVES = ("measured-region", "sample")
+#: What drives the PIV look-up: the γ of the DIC's measured region, or of the whole sample, or
+#: the γ the DIC measured at the platen's travel (:class:`TravelDrive`).
+DRIVES = ("measured-region", "sample", "travel")
 #: A model q below this fraction of the measured one at a stage is flagged.
 LOW_Q_FRACTION = 0.5
 #: The law of the band's points once the band forms: a slip plane on the DIC's band plane
@@ -74,6 +75,10 @@ BAND_LAWS = ("slip", "drucker-prager")
 #: Newton fails where the band forms; at 0.1 G the overstress of a load step (Δλ ≈ 0.01–0.05)
 #: is 0.1–0.5 % of G, up to a tenth of the band's shear traction.
 SLIP_VISCOSITY = 0.1
+#: Factors of that viscosity each converged step of the slip band is solved again with, down to
+#: the rate-independent plane (docs/dic-calibration.md §8): the state kept is that of the
+#: smallest that converges, so the overstress only remains where Newton needs it.
+SLIP_RELAXATION = (0.3, 0.1, 0.03, 0.0)
 
 
 @dataclass(frozen=True)
@@ -227,6 +232,35 @@ class MeasuredRegionDrive:
         return self.field(dc.replace(query, global_gamma=g))
 
 
+class TravelDrive:
+    """The PIV field driven by the platen's travel: at each load step, the global γ the DIC
+    measured at the step's end axial strain (linear in the axial strain between the stages).
+
+    The model's own γ follows its band only once the band slips, and a band whose friction
+    is looked up by that γ holds the peak's friction while it does not: the sample then hardens
+    on through the softening stages. Looked up by the travel, the band's friction at a step is
+    the experiment's at the same shortening, as in the paper, where each load increment takes
+    the PIVs of its DIC increment. Wraps a :class:`DicField` without ``predict`` (the step's end
+    is known, not predicted).
+
+    ``step_strains`` are the axial strains at the start of the run and at the end of every
+    step ``(steps + 1,)``, ``stage_strains`` those of the DIC stages ``(N + 1,)``, ``gamma`` the
+    DIC's global γ at its stages ``(N + 1,)``.
+    """
+
+    def __init__(self, field, step_strains, stage_strains, gamma):
+        self.field, self.drive = field, field.drive
+        self.step_strains = np.asarray(step_strains, float)
+        self.stage_strains = np.asarray(stage_strains, float)
+        self.gamma = np.asarray(gamma, float)
+
+    def __call__(self, query):
+        import dataclasses as dc
+
+        g = float(np.interp(self.step_strains[int(query.stage)], self.stage_strains, self.gamma))
+        return self.field(dc.replace(query, global_gamma=g))
+
+
 class StageRecorder:
     """Solver writer: after every step the global γ and the mean strain of the region the DIC
     measures; the point γ at one step (rank-local).
@@ -303,7 +337,8 @@ def band_slip_law(dic, material, options):
         raise ValueError("experiment multiscale: band_law 'slip' needs the band's fitted plane, and "
                          "fewer than 3 columns of DIC elements cross the band")
     return BandSlip(material.bulk_modulus, material.shear_modulus, dic.band_of, dic.plane[1],
-                    options.tangent, active=False, viscosity=SLIP_VISCOSITY * material.shear_modulus)
+                    options.tangent, active=False, viscosity=SLIP_VISCOSITY * material.shear_modulus,
+                    relax=SLIP_RELAXATION)
 
 
 def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None:
@@ -335,13 +370,15 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
     slip = cfg.band_law == "slip"
     if field is None:
         # a slip band is the fitted slab, which the cylinder's elements then lie in or out of
-        field = DicField.from_analysis(a, predict=True, extend="slab" if slip else "plane")
+        field = DicField.from_analysis(a, predict=cfg.drive != "travel", extend="slab" if slip else "plane")
     dic = field
+    strains = stage_axial_strains(a)
+    sched = schedule(strains, cfg.steps_per_stage)
     if cfg.drive == "measured-region":
         field = MeasuredRegionDrive(field, a.specimen.to_local(a.centres),
                                     0.5 * float(np.linalg.norm(a.grid.spacing)), comm)
-    strains = stage_axial_strains(a)
-    sched = schedule(strains, cfg.steps_per_stage)
+    elif cfg.drive == "travel":
+        field = TravelDrive(field, np.concatenate([[0.0], sched]), strains, dic.gamma)
     confining = a.options.confining
     if confining is None:
         raise ValueError("experiment multiscale: the data set gives no confining pressure (dic.json 'confining')")
