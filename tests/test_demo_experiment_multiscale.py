@@ -6,6 +6,7 @@ generated second family (tests/dic_family_b.py)."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -159,6 +160,8 @@ def test_travel_drive_hands_the_field_the_dic_gamma_at_the_step_end():
         assert beta == pytest.approx([field.curve("beta_outside", g), field.curve("beta_band", g)])
         assert mu == pytest.approx(beta + 1.2)
         assert field.formed is formed
+    with pytest.raises(ValueError, match="predict"):
+        em.TravelDrive(dataclasses.replace(field, predict=True), np.linspace(0.0, 0.006, 7), stage_strains, gamma)
 
 
 def test_measured_region_drive_hands_the_field_the_region_gamma():

@@ -249,6 +249,9 @@ class TravelDrive:
     """
 
     def __init__(self, field, step_strains, stage_strains, gamma):
+        if getattr(field, "predict", False):
+            raise ValueError("experiment multiscale: the travel drive gives the step's end γ; "
+                             "its DIC field must not predict it (predict=False)")
         self.field, self.drive = field, field.drive
         self.step_strains = np.asarray(step_strains, float)
         self.stage_strains = np.asarray(stage_strains, float)
