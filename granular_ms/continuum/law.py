@@ -21,7 +21,9 @@ the declared variables), ``deps`` the strain increment from the committed strain
 and ``params`` the per-point parameters ``(n,)``. It returns the new stress ``(n, 6)``, the
 tangent ``(n, *tangent_shape)`` and the new values of the declared variables; the solver keeps
 them when the step is accepted and drops them when it is cut. Constants (moduli, the tangent
-kind) live on the law object.
+kind) live on the law object. A regularised law may also give
+:meth:`MaterialLaw.relaxations`, weaker settings in which the solver solves a converged step
+again.
 
 The solver (:class:`~granular_ms.continuum.triaxial.TriaxialSolver`) sizes its quadrature
 storage and its state from these declarations and never names a law's variables, so a new law

@@ -385,8 +385,9 @@ class TriaxialSolver:
                     u_ok = self.u.x.array.copy()
                 ok, its, residuals, trial = self._newton()
                 record.newton_iterations += its
-                if not ok:
+                if not ok:  # back to the kept state, whose stress the reaction is assembled from
                     self.u.x.array[:] = u_ok
+                    self.points.set_stress(done[0])
                     logger.debug("step %d: no convergence relaxed to %s; kept the step before", record.step, setting)
                     break
                 done, u_ok = trial, self.u.x.array.copy()
