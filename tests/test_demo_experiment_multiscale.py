@@ -86,6 +86,42 @@ def _pinned(demo, name, summary):
         assert got[key] == pytest.approx(value, **tol), (name, key, got[key])
 
 
+@pytest.fixture(scope="module")
+def slip_runs(tmp_path_factory, family_b_run):
+    """The reduced case of both sets with the slip band looked up by the travel."""
+    _, root, _ = family_b_run
+    demo = load_demo("experiment_multiscale.py")
+    runs = {}
+    for name, data in (("default", []), ("family_b", ["--data", str(root / "data")])):
+        out = Path(COMM.bcast(str(tmp_path_factory.mktemp(f"slip_{name}")) if COMM.rank == 0 else None))
+        runs[name] = demo.main(["--reduced", "--band-law", "slip", "--drive", "travel", "--out", str(out), *data])
+    return runs
+
+
+@pytest.mark.mpi
+def test_reduced_slip_band_meets_the_figures_on_both_sets(slip_runs):
+    """The issue's figures on the reduced case (one step per stage, elements of D/2.75): L2 of
+    q at most 5 %, final q within 5 %, band overlap at stage 7 at least 0.6 on the default set
+    and 0.5 on the second family, the default set's mean band ε_s within 20 %; on linear
+    tetrahedra, the slip band's default."""
+    for name, summary in slip_runs.items():
+        cmp, band = summary["comparison"], summary["band"]
+        assert summary["model"]["displacement_degree"] == 1, name
+        assert cmp["relative_l2_q"] <= 0.05, name
+        assert abs(cmp["final_q_relative_difference"]) <= 0.05, name
+        assert band["overlap"] >= (0.6 if name == "default" else 0.5), name
+    assert slip_runs["default"]["band"]["mean_eps_s_ratio"] == pytest.approx(1.0, abs=0.2)
+
+
+def test_the_displacement_degree_follows_the_band_law():
+    assert em.displacement_degree(em.ExperimentConfig(band_law="slip")) == 1
+    assert em.displacement_degree(em.ExperimentConfig(band_law="slip", displacement_degree=2)) == 2
+    assert em.displacement_degree(em.ExperimentConfig(band_law="slip", cell="hexahedron")) is None
+    assert em.displacement_degree(em.ExperimentConfig()) is None
+    with pytest.raises(ValueError, match="displacement_degree"):
+        em.ExperimentConfig(displacement_degree=3)
+
+
 @pytest.mark.mpi
 def test_reduced_experiment_demo_numbers(demo_run):
     demo, _, summary = demo_run

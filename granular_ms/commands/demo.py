@@ -28,7 +28,7 @@ from granular_ms.commands.options import Option, add_options, from_args
 from granular_ms.config_keys import DEM_TRIAXIAL as DEM
 from granular_ms.config_keys import CELL, OUTPUT, SOLVER, UPSCALE
 from granular_ms.errors import InputError
-from granular_ms.validation import Real
+from granular_ms.validation import Integer, Real
 
 log = logging.getLogger(__name__)
 
@@ -228,6 +228,9 @@ EXPERIMENT_OPTIONS = (
     Option("mesh_divisions", type=T.checked(Real(ge=1.0, le=1000.0), key="mesh_divisions"),
            help="element size = diameter / this when --mesh-size is not given"),
     Option("cell", help="cylinder elements"),
+    Option("displacement_degree", type=T.checked(Integer(ge=1, le=2), key="displacement_degree"),
+           help="degree of the displacement's elements",
+           unset="linear on tetrahedra with --band-law slip, else 2 on tetrahedra, 1 on hexahedra"),
     Option("steps_per_stage", type=T.positive_int, help="continuum load steps per DIC stage"),
     Option("threshold", type=T.positive_float, help="band: accumulated eps_s above this"),
     Option("poisson", type=T.poisson, help="assume this Poisson's ratio",

@@ -113,6 +113,7 @@ class ExperimentConfig:
     linear_solver: str = "mumps"
     size_check: bool = True
     band_law: str = "drucker-prager"
+    displacement_degree: int | None = None
 
     def __post_init__(self):
         if self.drive not in DRIVES:
@@ -125,6 +126,9 @@ class ExperimentConfig:
             raise ValueError(f"experiment multiscale: steps_per_stage must be >= 1, found {self.steps_per_stage}")
         if not self.threshold > 0:
             raise ValueError(f"experiment multiscale: threshold must be > 0, found {self.threshold}")
+        if self.displacement_degree not in (None, 1, 2):
+            raise ValueError("experiment multiscale: displacement_degree must be 1 or 2, found "
+                             f"{self.displacement_degree!r}")
         if int(self.map_stage) < 1:
             raise ValueError(f"experiment multiscale: map_stage must be >= 1, found {self.map_stage}")
 
@@ -344,6 +348,18 @@ def band_slip_law(dic, material, options):
                     relax=SLIP_RELAXATION)
 
 
+def displacement_degree(cfg: ExperimentConfig) -> int | None:
+    """The displacement degree of the model: ``cfg.displacement_degree``, or by default linear
+    on tetrahedra with the slip band (docs/dic-calibration.md §8: on quadratic tetrahedra the
+    plane's normal traction oscillates between an element's points and the cohesionless plane
+    opens wherever it turns tensile), else the solver's default (None)."""
+    if cfg.displacement_degree is not None:
+        return int(cfg.displacement_degree)
+    if cfg.band_law == "slip" and cfg.cell == "tetrahedron" and cfg.mesh == "cylinder":
+        return 1
+    return None
+
+
 def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None:
     """Refuse a cylinder too large for the machine before meshing it (the specimen's size is
     known only once the data set is read); the same estimate on every rank."""
@@ -351,8 +367,8 @@ def _check_size(a, cfg: ExperimentConfig, size: float, steps: int, comm) -> None
 
     mesh = {"kind": "cylinder", "diameter": a.specimen.diameter, "height": a.specimen.height,
             "size": size, "cell": cfg.cell}
-    need = estimate.continuum_resources(estimate.continuum_size(mesh), steps, cfg.linear_solver,
-                                        comm.size)
+    size_of = estimate.continuum_size(mesh, displacement_degree(cfg))
+    need = estimate.continuum_resources(size_of, steps, cfg.linear_solver, comm.size)
     available = comm.bcast(estimate.available_memory_mb() if comm.rank == 0 else None, root=0)
     estimate.check_resources(need, f"--mesh-size {size:g}", available)
 
@@ -401,7 +417,8 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
             point, normal, half = dic.plane
             band = (point, normal, 2.0 * half)
         tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell, band=band)
-    material, options = Material(c.shear_modulus, c.poisson), SolverOptions(linear=cfg.linear_solver)
+    material = Material(c.shear_modulus, c.poisson)
+    options = SolverOptions(linear=cfg.linear_solver, displacement_degree=displacement_degree(cfg))
     law = None
     if slip:
         law = band_slip_law(dic, material, options)
@@ -567,7 +584,8 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
                       "low_model_q": bool(low), "no_localisation": a.split_stage > a.num_stages},
             "band": {k: v for k, v in band.items() if not k.endswith("_gamma")},
             "model": {k: model_summary[k] for k in ("steps", "dofs", "newton_iterations", "step_cuts",
-                                                    "quadrature_points", "cell", "wall_time_s")},
+                                                    "quadrature_points", "cell", "displacement_degree",
+                                                    "wall_time_s")},
             "figures": names,
             "wall_time_s": {"data_and_analysis": t_dic, "continuum": t_fe, "total": time.perf_counter() - t0},
         }
