@@ -117,6 +117,7 @@ def test_the_displacement_degree_follows_the_band_law():
     assert em.displacement_degree(em.ExperimentConfig(band_law="slip")) == 1
     assert em.displacement_degree(em.ExperimentConfig(band_law="slip", displacement_degree=2)) == 2
     assert em.displacement_degree(em.ExperimentConfig(band_law="slip", cell="hexahedron")) is None
+    assert em.displacement_degree(em.ExperimentConfig(band_law="cone-slip")) == 1
     assert em.displacement_degree(em.ExperimentConfig()) is None
     with pytest.raises(ValueError, match="displacement_degree"):
         em.ExperimentConfig(displacement_degree=3)

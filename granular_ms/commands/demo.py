@@ -230,7 +230,7 @@ EXPERIMENT_OPTIONS = (
     Option("cell", help="cylinder elements"),
     Option("displacement_degree", type=T.checked(Integer(ge=1, le=2), key="displacement_degree"),
            help="degree of the displacement's elements",
-           unset="linear on tetrahedra with --band-law slip, else 2 on tetrahedra, 1 on hexahedra"),
+           unset="linear on tetrahedra with a slip --band-law, else 2 on tetrahedra, 1 on hexahedra"),
     Option("steps_per_stage", type=T.positive_int, help="continuum load steps per DIC stage"),
     Option("threshold", type=T.positive_float, help="band: accumulated eps_s above this"),
     Option("poisson", type=T.poisson, help="assume this Poisson's ratio",
@@ -243,9 +243,10 @@ EXPERIMENT_OPTIONS = (
     Option("drive", choices=("sample", "measured-region", "travel"),
            help="PIV look-up by the accumulated gamma of the whole model or of the region the "
            "DIC measures, or by the DIC's gamma at the platen's travel"),
-    Option("band_law", choices=("slip", "drucker-prager"),
+    Option("band_law", choices=("slip", "cone-slip", "drucker-prager"),
            help="law of the band's points once it forms: plasticity on a slip plane of the DIC "
-           "band's fitted orientation, or Drucker-Prager like the rest"),
+           "band's fitted orientation, that plane beside the Drucker-Prager cone, or "
+           "Drucker-Prager like the rest"),
     Option("mu_cv", type=T.friction, help="impose mu_cv", unset="found by --mu-cv-rule"),
     Option("mu_cv_rule", choices=("stress-dilatancy", "elastic-end"),
            help="mu_cv from -q/p - beta of the homogeneous plastic stages, or -q/p at the end of "

@@ -230,6 +230,11 @@ class BandSlip(MaterialLaw):
     ``relax`` lists factors of η (decreasing, 0 for the rate-independent plane) that a converged
     step is solved again with (:meth:`relaxations`): η then only steers Newton to the band's
     slip, and the state kept has the overstress of the smallest factor that converges.
+
+    With ``cone``, the band's points keep Drucker–Prager's cone of their μ, β beside the
+    plane (:mod:`granular_ms.continuum.cone_plane`): the band then also flows diffusely, as the
+    Drucker–Prager band does, and the plane gives it the slab's slip where the elements could
+    not form it (on linear tetrahedra a dilatant Drucker–Prager band locks).
     """
 
     name = "band-slip"
@@ -238,7 +243,7 @@ class BandSlip(MaterialLaw):
     output_fields = ("mu", "beta")
 
     def __init__(self, bulk: float, shear: float, band_of, normal, tangent: str = "consistent",
-                 active: bool = True, viscosity: float = 0.0, relax=()):
+                 active: bool = True, viscosity: float = 0.0, relax=(), cone: bool = False):
         if tangent not in TANGENTS:
             raise ValueError(f"unknown tangent {tangent!r}; expected one of {TANGENTS}")
         normal = np.asarray(normal, float)
@@ -251,6 +256,7 @@ class BandSlip(MaterialLaw):
         self.relax = tuple(float(f) for f in relax)
         if any(not 0.0 <= f < 1.0 for f in self.relax) or any(np.diff(self.relax) >= 0):
             raise ValueError(f"band slip: relax must be decreasing factors in [0, 1), found {relax!r}")
+        self.cone = bool(cone)
         self.band_of = band_of
         self.normal = normal / np.linalg.norm(normal)
         self.active = bool(active)
@@ -278,8 +284,17 @@ class BandSlip(MaterialLaw):
             stress[rest], D[rest], deps_p[rest] = r.stress, r.tangent.matrix(), r.plastic_strain_increment
         if band.any():
             b = beta[band]
-            s, _, _, dp, Db = return_map(sigma[band], deps[band], self.normal, slip_friction(mu[band], b),
-                                         dilation_ratio(b), self.bulk, self.shear, viscosity=self.viscosity)
+            mu_p, delta = slip_friction(mu[band], b), dilation_ratio(b)
+            if self.cone:
+                # imported here: the two-surface return is built on this module's
+                from granular_ms.continuum.cone_plane import return_map as cone_plane_return_map
+
+                s, dp, _, Db = cone_plane_return_map(
+                    sigma[band], deps[band], self.normal, mu[band], b, mu_p, delta, self.bulk,
+                    self.shear, viscosity=self.viscosity, cone_tangent=self.tangent)
+            else:
+                s, _, _, dp, Db = return_map(sigma[band], deps[band], self.normal, mu_p, delta,
+                                             self.bulk, self.shear, viscosity=self.viscosity)
             stress[band], D[band], deps_p[band] = s, Db, dp
         return stress, D, {"plastic_strain": state["plastic_strain"] + deps_p}
 
@@ -305,7 +320,7 @@ class BandSlip(MaterialLaw):
 
     def describe(self) -> dict:
         return {"name": self.name, "tangent": self.tangent, "normal": self.normal.tolist(),
-                "viscosity": self.viscosity, "relax": list(self.relax),
+                "viscosity": self.viscosity, "relax": list(self.relax), "cone": self.cone,
                 "band_points": None if self.mask is None else int(self.mask.sum())}
 
 

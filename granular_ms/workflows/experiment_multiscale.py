@@ -24,7 +24,8 @@
    predicted end of each step, homogeneous before the localisation stage, band / outside by
    location from it on), on all ranks. ``band_law="slip"`` gives the band's points, from the
    localisation stage on, plasticity on a slip plane of the DIC band's fitted orientation
-   (:class:`granular_ms.continuum.plane_slip.BandSlip`; docs/dic-calibration.md §8).
+   (:class:`granular_ms.continuum.plane_slip.BandSlip`; docs/dic-calibration.md §8);
+   ``"cone-slip"`` keeps their Drucker–Prager cone beside the plane.
 4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
    DIC's average strain over its kept elements) and of the model (volume-average q; ε_s and
    ε_v of its average strain over the same elements, :class:`StageRecorder`), relative L2
@@ -68,8 +69,11 @@ DRIVES = ("measured-region", "sample", "travel")
 #: A model q below this fraction of the measured one at a stage is flagged.
 LOW_Q_FRACTION = 0.5
 #: The law of the band's points once the band forms: a slip plane on the DIC's band plane
-#: (:class:`granular_ms.continuum.plane_slip.BandSlip`), or Drucker–Prager like the rest.
-BAND_LAWS = ("slip", "drucker-prager")
+#: (:class:`granular_ms.continuum.plane_slip.BandSlip`), that plane beside the Drucker–Prager
+#: cone of the same μ, β (:mod:`granular_ms.continuum.cone_plane`), or Drucker–Prager like the rest.
+BAND_LAWS = ("slip", "cone-slip", "drucker-prager")
+#: The band laws with a slip plane.
+SLIP_LAWS = ("slip", "cone-slip")
 #: The slip plane's overstress modulus over G (docs/dic-calibration.md §8): with every band
 #: point slipping, the share of the slip across the band's thickness is otherwise free, and
 #: Newton fails where the band forms; at 0.1 G the overstress of a load step (Δλ ≈ 0.01–0.05)
@@ -335,17 +339,17 @@ class SlipOnceFormed:
         return answer
 
 
-def band_slip_law(dic, material, options):
+def band_slip_law(dic, material, options, cone: bool = False):
     """The :class:`~granular_ms.continuum.plane_slip.BandSlip` law of a DIC field: its band
-    points and the normal of the band's fitted plane."""
+    points and the normal of the band's fitted plane (``cone``: the cone beside the plane)."""
     from granular_ms.continuum.plane_slip import BandSlip
 
     if dic.plane is None:
-        raise ValueError("experiment multiscale: band_law 'slip' needs the band's fitted plane, and "
+        raise ValueError("experiment multiscale: a slip band law needs the band's fitted plane, and "
                          "fewer than 3 columns of DIC elements cross the band")
     return BandSlip(material.bulk_modulus, material.shear_modulus, dic.band_of, dic.plane[1],
                     options.tangent, active=False, viscosity=SLIP_VISCOSITY * material.shear_modulus,
-                    relax=SLIP_RELAXATION)
+                    relax=SLIP_RELAXATION, cone=cone)
 
 
 def displacement_degree(cfg: ExperimentConfig) -> int | None:
@@ -355,7 +359,7 @@ def displacement_degree(cfg: ExperimentConfig) -> int | None:
     opens wherever it turns tensile), else the solver's default (None)."""
     if cfg.displacement_degree is not None:
         return int(cfg.displacement_degree)
-    if cfg.band_law == "slip" and cfg.cell == "tetrahedron" and cfg.mesh == "cylinder":
+    if cfg.band_law in SLIP_LAWS and cfg.cell == "tetrahedron" and cfg.mesh == "cylinder":
         return 1
     return None
 
@@ -386,7 +390,7 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
     from granular_ms.settings import Loading, Material, SolverOptions
     from granular_ms.providers.dic import DicField
 
-    slip = cfg.band_law == "slip"
+    slip = cfg.band_law in SLIP_LAWS
     if field is None:
         # a slip band is the fitted slab, which the cylinder's elements then lie in or out of
         field = DicField.from_analysis(a, predict=cfg.drive != "travel", extend="slab" if slip else "plane")
@@ -421,7 +425,7 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
     options = SolverOptions(linear=cfg.linear_solver, displacement_degree=displacement_degree(cfg))
     law = None
     if slip:
-        law = band_slip_law(dic, material, options)
+        law = band_slip_law(dic, material, options, cone=cfg.band_law == "cone-slip")
         field = SlipOnceFormed(field, dic, law)
     run_cfg = RunConfig(mesh=mesh, material=material, loading=loading, solver=options,
                         provider={"name": "dic", "drive": cfg.drive}, output_dir=out_dir,
