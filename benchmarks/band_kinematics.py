@@ -8,7 +8,8 @@ The manufactured data sets shear their band as a slab between blocks that only t
 elastic strain of the load's increment: the band's plastic strain is a jump strain
 sym(j ⊗ n), with no part in the band's plane. This script runs the model of
 ``granular-ms demo experiment-multiscale`` (defaults of
-:class:`~granular_ms.workflows.experiment_multiscale.ExperimentConfig`) and reports, from the
+:class:`~granular_ms.workflows.experiment_multiscale.ExperimentConfig`, the PIVs looked up by the
+model's own γ, ``--drive sample``) and reports, from the
 stage before the localisation stage (or ``--from-stage``) to ``--stage`` (default the
 demo's map stage):
 
@@ -23,8 +24,7 @@ demo's map stage):
 - the model's mean accumulated ε_s over the measured band elements at ``--stage``, sampled at
   the nearest quadrature point (the demo's) and as the volume average over each DIC element.
 
-``--band-law slip`` gives the band's points the slip-plane law once the band forms (the
-demo's option). ``--outside-mu MU`` gives the outside μ = MU (β = MU − μ_cv) from the localisation stage's end
+``--band-law`` gives the band's points the demo's band law once the band forms. ``--outside-mu MU`` gives the outside μ = MU (β = MU − μ_cv) from the localisation stage's end
 on (linear over that stage), so that it does not yield. Writes ``band_kinematics.json``.
 """
 
@@ -73,13 +73,14 @@ def main(argv=None) -> dict | None:
     args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
     out = Path(args.out)
-    cfg = em.ExperimentConfig(data=args.data, band_law=args.band_law)
+    # the field below looks its curves up at the predicted end of each step: the model's γ
+    cfg = em.ExperimentConfig(data=args.data, band_law=args.band_law, drive="sample")
     data = Path(args.data) if args.data else out / "data"
     if args.data is None:
         on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True) or em.ensure_data(data, em.hostun_spec()),
                 "the manufactured data set")
     a = on_root(comm, lambda: em.analyse(data, cfg), "the DIC analysis")
-    field = DicField.from_analysis(a, predict=True)
+    field = DicField.from_analysis(a, predict=True, extend="slab" if args.band_law in em.SLIP_LAWS else "plane")
     split, spp = int(a.split_stage), int(cfg.steps_per_stage)
     stage = min(int(args.stage), a.num_stages)
     if args.outside_mu is not None:

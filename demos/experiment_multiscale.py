@@ -5,8 +5,10 @@ data set: an 11 mm × 22 mm cylinder at 100 kPa, 8 stages, elastic to about 0.04
 peak near 0.094 and a dilatant shear band after it — is analysed: element strains per stage,
 the elastic stages, G and K, μ_cv, the band (accumulated ε_s above 0.15) and its plastic
 dilatancy β versus the global ε_s, μ = β + μ_cv (docs/dic-calibration.md). These drive a
-Drucker–Prager model of the gmsh cylinder (or of bricks on the DIC element centroids), whose
-predicted q(ε_s) and ε_s map are compared with the experiment's.
+Drucker–Prager model of the gmsh cylinder (or of bricks on the DIC element centroids) whose
+band, once it forms, slips on the plane the DIC band fits (``--band-law``), looked up at the
+DIC's γ at each step's platen travel (``--drive``); its predicted q(ε_s) and ε_s map are
+compared with the experiment's.
 
     mpirun -n 2 python demos/experiment_multiscale.py            # into results/experiment_multiscale
     python demos/experiment_multiscale.py --data DIR --out OUT   # a data set of your own
@@ -24,12 +26,18 @@ REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
 #: What the reduced case gives on the default set and on the second family
 #: (tests/dic_family_b.py), checked by tests/test_demo_experiment_multiscale.py.
 PINNED = {
-    # the relative L2 of q differs by 8e-3 relative between Debian 12 (dolfinx 0.5, gmsh 4.8)
-    # and Debian 13 (0.9, gmsh 4.13), measured; the others agree within the tests' tolerances
-    "default": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
-                "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
-    "family_b": {"relative_l2_q": 0.0975153, "peak_q_multiscale": 703345.6,
-                 "final_q_multiscale": 703070.0, "band_overlap": 0.1546, "mean_eps_s_model": 0.137531},
+    # the defaults: the slip band on linear tetrahedra, looked up by the travel
+    "default": {"relative_l2_q": 0.00832738, "peak_q_multiscale": 461031.5,
+                "final_q_multiscale": 378978.1, "band_overlap": 0.9255, "mean_eps_s_model": 0.211962},
+    "family_b": {"relative_l2_q": 0.0144601, "peak_q_multiscale": 807086.3,
+                 "final_q_multiscale": 731647.1, "band_overlap": 0.7231, "mean_eps_s_model": 0.155442},
+    # the other band laws on the default set, looked up by the model's γ (--drive sample); the
+    # relative L2 of q of the Drucker-Prager band differs by 8e-3 relative between Debian 12
+    # (dolfinx 0.5, gmsh 4.8) and Debian 13 (0.9, gmsh 4.13), measured
+    "drucker-prager": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
+                       "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
+    "cone-slip": {"relative_l2_q": 0.0221116, "peak_q_multiscale": 456531.8,
+                  "final_q_multiscale": 392085.7, "band_overlap": 0.8309, "mean_eps_s_model": 0.156230},
 }
 
 

@@ -62,10 +62,13 @@ def test_reduced_experiment_demo_writes_its_files(demo_run):
             steps = list(csv.DictReader(f))
         with open(out / "experiment.csv") as f:
             stages = list(csv.DictReader(f))
-        # one load step per DIC stage, landing on the stages' axial strains
+        # one load step per DIC stage (the schedule lands on the stages' axial strains:
+        # test_schedule_lands_on_the_stages); the model's eps_a is its volume-average ε_zz,
+        # which on the cylinder meshed along the band's faces is not exactly the platen's
+        # shortening over the height (2e-4 relative here, 3e-3 on the second family, measured)
         assert len(steps) == len(stages) == 9
         for s, e in zip(steps, stages):
-            assert float(s["eps_a"]) == pytest.approx(float(e["eps_a"]), rel=1e-9, abs=1e-15)
+            assert float(s["eps_a"]) == pytest.approx(float(e["eps_a"]), rel=1e-3, abs=1e-15)
 
 
 def _pinned(demo, name, summary):
@@ -86,31 +89,41 @@ def _pinned(demo, name, summary):
         assert got[key] == pytest.approx(value, **tol), (name, key, got[key])
 
 
-@pytest.fixture(scope="module")
-def slip_runs(tmp_path_factory, family_b_run):
-    """The reduced case of both sets with the slip band looked up by the travel."""
-    _, root, _ = family_b_run
-    demo = load_demo("experiment_multiscale.py")
-    runs = {}
-    for name, data in (("default", []), ("family_b", ["--data", str(root / "data")])):
-        out = Path(COMM.bcast(str(tmp_path_factory.mktemp(f"slip_{name}")) if COMM.rank == 0 else None))
-        runs[name] = demo.main(["--reduced", "--band-law", "slip", "--drive", "travel", "--out", str(out), *data])
-    return runs
-
-
 @pytest.mark.mpi
-def test_reduced_slip_band_meets_the_figures_on_both_sets(slip_runs):
-    """The issue's figures on the reduced case (one step per stage, elements of D/2.75): L2 of
-    q at most 5 %, final q within 5 %, band overlap at stage 7 at least 0.6 on the default set
-    and 0.5 on the second family, the default set's mean band ε_s within 20 %; on linear
-    tetrahedra, the slip band's default."""
-    for name, summary in slip_runs.items():
+def test_reduced_demo_meets_the_figures_on_both_sets(demo_run, family_b_run):
+    """The issue's figures on the reduced case (one step per stage, elements of D/2.75), with
+    the defaults (the slip band on linear tetrahedra, looked up by the travel): L2 of q at
+    most 5 %, final q within 5 %, band overlap at stage 7 at least 0.6 on the default set and
+    0.5 on the second family, the default set's mean band ε_s within 20 %."""
+    runs = {"default": demo_run[2], "family_b": family_b_run[2]}
+    for name, summary in runs.items():
         cmp, band = summary["comparison"], summary["band"]
         assert summary["model"]["displacement_degree"] == 1, name
         assert cmp["relative_l2_q"] <= 0.05, name
         assert abs(cmp["final_q_relative_difference"]) <= 0.05, name
         assert band["overlap"] >= (0.6 if name == "default" else 0.5), name
-    assert slip_runs["default"]["band"]["mean_eps_s_ratio"] == pytest.approx(1.0, abs=0.2)
+    assert runs["default"]["band"]["mean_eps_s_ratio"] == pytest.approx(1.0, abs=0.2)
+
+
+@pytest.fixture(scope="module")
+def other_band_laws(tmp_path_factory):
+    """The reduced default set with the other band laws, looked up by the model's γ."""
+    demo = load_demo("experiment_multiscale.py")
+    runs = {}
+    for law in ("drucker-prager", "cone-slip"):
+        out = Path(COMM.bcast(str(tmp_path_factory.mktemp(f"law_{law}")) if COMM.rank == 0 else None))
+        runs[law] = demo.main(["--reduced", "--band-law", law, "--drive", "sample", "--out", str(out)])
+    return demo, runs
+
+
+@pytest.mark.mpi
+def test_reduced_demo_with_the_other_band_laws(other_band_laws):
+    demo, runs = other_band_laws
+    assert runs["drucker-prager"]["model"]["displacement_degree"] == 2
+    assert runs["cone-slip"]["model"]["displacement_degree"] == 1
+    for law, summary in runs.items():
+        assert summary["config"]["band_law"] == law and summary["config"]["drive"] == "sample"
+        _pinned(demo, law, summary)
 
 
 def test_the_displacement_degree_follows_the_band_law():
@@ -118,7 +131,8 @@ def test_the_displacement_degree_follows_the_band_law():
     assert em.displacement_degree(em.ExperimentConfig(band_law="slip", displacement_degree=2)) == 2
     assert em.displacement_degree(em.ExperimentConfig(band_law="slip", cell="hexahedron")) is None
     assert em.displacement_degree(em.ExperimentConfig(band_law="cone-slip")) == 1
-    assert em.displacement_degree(em.ExperimentConfig()) is None
+    assert em.displacement_degree(em.ExperimentConfig()) == 1
+    assert em.displacement_degree(em.ExperimentConfig(band_law="drucker-prager")) is None
     with pytest.raises(ValueError, match="displacement_degree"):
         em.ExperimentConfig(displacement_degree=3)
 

@@ -15,17 +15,19 @@
    (docs/dic-calibration.md). Written to ``OUT/analysis`` as ``granular-ms dic analyse``
    writes it.
 3. **Continuum** — the gmsh cylinder (:func:`granular_ms.continuum.meshes.cylinder`) of the
-   specimen's size, tetrahedra with quadratic displacements by default (trilinear bricks of
-   the O-grid, not aligned with an inclined band, lock and smear it), or ``mesh="dic-bricks"``,
-   bricks on the DIC element centroids (:func:`granular_ms.continuum.meshes.dic_bricks`, the
-   paper's Fig. 9); under the confining pressure, ``steps_per_stage`` load steps between the
-   axial strains of consecutive DIC stages (the load curve's), PIVs from the ``dic`` provider
-   (:class:`granular_ms.providers.dic.DicField`: continuous in the global γ, looked up at the
-   predicted end of each step, homogeneous before the localisation stage, band / outside by
-   location from it on), on all ranks. ``band_law="slip"`` gives the band's points, from the
-   localisation stage on, plasticity on a slip plane of the DIC band's fitted orientation
-   (:class:`granular_ms.continuum.plane_slip.BandSlip`; docs/dic-calibration.md §8);
-   ``"cone-slip"`` keeps their Drucker–Prager cone beside the plane.
+   specimen's size, tetrahedra (trilinear bricks of the O-grid, not aligned with an inclined
+   band, lock and smear it), or ``mesh="dic-bricks"``, bricks on the DIC element centroids
+   (:func:`granular_ms.continuum.meshes.dic_bricks`, the paper's Fig. 9); under the confining
+   pressure, ``steps_per_stage`` load steps between the axial strains of consecutive DIC
+   stages (the load curve's), PIVs from the ``dic`` provider
+   (:class:`granular_ms.providers.dic.DicField`: continuous in the global γ, homogeneous before
+   the localisation stage, band / outside by location from it on), looked up by default at
+   the γ the DIC measured at each step's platen travel (:class:`TravelDrive`; ``drive``), on
+   all ranks. By default (``band_law="slip"``) the band's points have, from the localisation
+   stage on, plasticity on a slip plane of the DIC band's fitted orientation
+   (:class:`granular_ms.continuum.plane_slip.BandSlip`; docs/dic-calibration.md §8), on linear
+   tetrahedra; ``"cone-slip"`` keeps their Drucker–Prager cone beside the plane,
+   ``"drucker-prager"`` gives them Drucker–Prager alone (quadratic tetrahedra).
 4. **Comparison**: q versus ε_s of the experiment (load-curve q at the stages, ε_s of the
    DIC's average strain over its kept elements) and of the model (volume-average q; ε_s and
    ε_v of its average strain over the same elements, :class:`StageRecorder`), relative L2
@@ -107,7 +109,7 @@ class ExperimentConfig:
     voxel_size: float | None = None
     displacements: str | None = None
     confining: float | None = None
-    drive: str = "sample"
+    drive: str = "travel"
     mesh: str = "cylinder"
     mesh_size: float | None = None
     mesh_divisions: float = 5.5
@@ -116,7 +118,7 @@ class ExperimentConfig:
     map_stage: int = 7
     linear_solver: str = "mumps"
     size_check: bool = True
-    band_law: str = "drucker-prager"
+    band_law: str = "slip"
     displacement_degree: int | None = None
 
     def __post_init__(self):
