@@ -24,7 +24,8 @@ demo's map stage):
 - the model's mean accumulated ε_s over the measured band elements at ``--stage``, sampled at
   the nearest quadrature point (the demo's) and as the volume average over each DIC element.
 
-``--band-law`` gives the band's points the demo's band law once the band forms. ``--outside-mu MU`` gives the outside μ = MU (β = MU − μ_cv) from the localisation stage's end
+``--band-law`` gives the band's points the demo's band law once the band forms.
+``--outside-mu MU`` gives the outside μ = MU (β = MU − μ_cv) from the localisation stage's end
 on (linear over that stage), so that it does not yield. Writes ``band_kinematics.json``.
 """
 
