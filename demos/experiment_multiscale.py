@@ -26,18 +26,21 @@ REDUCED = {"mesh_size": None, "mesh_divisions": 2.75, "steps_per_stage": 1}
 #: What the reduced case gives on the default set and on the second family
 #: (tests/dic_family_b.py), checked by tests/test_demo_experiment_multiscale.py.
 PINNED = {
-    # the defaults: the slip band on linear tetrahedra, looked up by the travel
-    "default": {"relative_l2_q": 0.00832738, "peak_q_multiscale": 461031.5,
-                "final_q_multiscale": 378978.1, "band_overlap": 0.9255, "mean_eps_s_model": 0.211962},
-    "family_b": {"relative_l2_q": 0.0144601, "peak_q_multiscale": 807086.3,
-                 "final_q_multiscale": 731647.1, "band_overlap": 0.7231, "mean_eps_s_model": 0.155442},
-    # the other band laws on the default set, looked up by the model's γ (--drive sample); the
-    # relative L2 of q of the Drucker-Prager band differs by 8e-3 relative between Debian 12
-    # (dolfinx 0.5, gmsh 4.8) and Debian 13 (0.9, gmsh 4.13), measured
+    # the defaults: the slip band on linear tetrahedra, looked up by the travel; where Debian 12
+    # (dolfinx 0.5, gmsh 4.8) and Debian 13 (0.9, gmsh 4.13) differ beyond the tests'
+    # tolerances, both are given, measured
+    "default": {"relative_l2_q": {"0.5": 0.00832738, "0.9": 0.00795863}, "peak_q_multiscale": 461031.5,
+                "final_q_multiscale": 378978.1, "band_overlap": 0.9255,
+                "mean_eps_s_model": {"0.5": 0.211962, "0.9": 0.211306}},
+    "family_b": {"relative_l2_q": {"0.5": 0.0144601, "0.9": 0.0146221}, "peak_q_multiscale": 807086.3,
+                 "final_q_multiscale": 731647.1, "band_overlap": 0.7231,
+                 "mean_eps_s_model": {"0.5": 0.155442, "0.9": 0.154997}},
+    # the other band laws on the default set, looked up by the model's γ (--drive sample)
     "drucker-prager": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
                        "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
-    "cone-slip": {"relative_l2_q": 0.0221116, "peak_q_multiscale": 456531.8,
-                  "final_q_multiscale": 392085.7, "band_overlap": 0.8309, "mean_eps_s_model": 0.156230},
+    "cone-slip": {"relative_l2_q": 0.0221116, "peak_q_multiscale": 456531.8, "final_q_multiscale": 392085.7,
+                  "band_overlap": {"0.5": 0.8309, "0.9": 0.8034},
+                  "mean_eps_s_model": {"0.5": 0.156230, "0.9": 0.155320}},
 }
 
 
