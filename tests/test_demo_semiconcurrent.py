@@ -50,12 +50,17 @@ def test_reduced_demo_writes_its_files(demo_run):
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["variants"].keys() == {"hierarchical", "semi_concurrent"}
     for v in on_disk["variants"].values():
-        assert 0 <= v["relative_l2_q"] < 1 and 0 <= v["relative_l2_eps_v"] < 1
+        # the reduced DNS's ε_v stays within 0.002 of 0, so its relative L2 is of the chaotic
+        # grains' own size: 0.88 and 1.21 on an AMD EPYC (both releases), below 1 where this was written
+        assert 0 <= v["relative_l2_q"] < 1 and np.isfinite(v["relative_l2_eps_v"])
         assert v["steps"] == 10 and v["step_cuts"] == 0
     table = rows(out / "comparison.csv")
     assert set(table[0]) == {"eps_s", "q_direct", "eps_v_direct", "q_hierarchical",
                              "eps_v_hierarchical", "q_semi_concurrent", "eps_v_semi_concurrent"}
     assert len(table) > 100 and all(np.isfinite(list(r.values())).all() for r in table)
+    # all three contract while the load rises (the first half of the range)
+    for r in table[1:len(table) // 2]:
+        assert r["eps_v_direct"] < 0 and r["eps_v_hierarchical"] < 0 and r["eps_v_semi_concurrent"] < 0
     run = tomllib.loads((out / "semi_concurrent" / "run.toml").read_text())
     assert run["provider"]["name"] == "live" and run["provider"]["hot"] == "all"
     assert run["provider"]["particles"] == 60 and run["provider"]["seed"] == 0

@@ -35,7 +35,8 @@ def test_the_triaxial_command_runs_live_cells_alike_on_one_and_two_ranks(tmp_pat
     one, two = _curves(tmp_path / "run1" / "curves.csv"), _curves(tmp_path / "run2" / "curves.csv")
     assert len(one) == len(two) == 5
     for a, b in zip(one, two):
-        assert b["q"] == pytest.approx(a["q"], rel=1e-9)
+        # q in Pa: at the isotropic start it is the round-off of the averaged stress (3e-11 Pa)
+        assert b["q"] == pytest.approx(a["q"], rel=1e-9, abs=1e-6)
         assert b["eps_v"] == pytest.approx(a["eps_v"], rel=1e-9, abs=1e-15)
     # the last step is plastic in the hot element: the curve leaves the elastic line
     elastic = one[1]["q"] / one[1]["eps_s"]
