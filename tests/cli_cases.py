@@ -120,6 +120,9 @@ def environment(extra: dict | None = None) -> dict:
     env = dict(os.environ)
     env.setdefault("MPLBACKEND", "Agg")
     env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
+    # one node: Open MPI's TCP transport on the loopback only; on a machine whose other
+    # interfaces it cannot pair (Open MPI 5) it otherwise prints warnings on every rank's stderr
+    env.setdefault("OMPI_MCA_btl_tcp_if_include", "lo")
     env["PYTHONUNBUFFERED"] = "1"
     # a test run under pytest-mpi must not leak its own MPI job into the child's
     for key in [k for k in env if k.startswith(("OMPI_COMM_WORLD", "PMIX_", "PMI_"))]:
