@@ -112,7 +112,10 @@ def test_ranks_agree_with_serial():
     for a, b in zip(par, ser):
         for name in ("eps_a", "eps_v", "eps_s", "p", "q", "reaction"):
             x, y = getattr(a, name), getattr(b, name)
-            assert x == pytest.approx(y, rel=1e-8, abs=1e-12 * max(1.0, abs(y))), name
+            # stresses against the confining pressure: q at the isotropic start is the round-off
+            # of the averaged stress (3e-11 Pa on one rank, 0 on two)
+            scale = SIGMA_C if name in ("p", "q") else 1.0
+            assert x == pytest.approx(y, rel=1e-8, abs=1e-12 * max(scale, abs(y))), name
 
 
 def test_gamg_and_continuum_tangent_reach_the_same_limit():
