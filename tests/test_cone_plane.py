@@ -10,6 +10,7 @@ import pytest
 from granular_ms.continuum import cone_plane as cp
 from granular_ms.continuum import plane_slip as ps
 from granular_ms.continuum.drucker_prager import return_map as dp_return_map
+from granular_ms.continuum.drucker_prager import yield_function
 from granular_ms.dic.slab import slab_q
 from granular_ms.tensors import IDENTITY_MANDEL, from_mandel, to_mandel
 
@@ -31,9 +32,7 @@ def _states(n, seed):
 
 
 def _yields(stress, mu_c, mu_p):
-    tr = stress[:, :3].sum(axis=1)
-    dev = stress - (tr / 3.0)[:, None] * IDENTITY_MANDEL
-    f_c = np.sqrt(1.5) * np.linalg.norm(dev, axis=1) + mu_c * tr / 3.0
+    f_c = yield_function(stress, mu_c)
     t = np.einsum("kij,j->ki", from_mandel(stress), N)
     sn = t @ N
     f_p = np.linalg.norm(t - sn[:, None] * N, axis=1) + mu_p * sn

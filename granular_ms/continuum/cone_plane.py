@@ -36,7 +36,7 @@ import logging
 
 import numpy as np
 
-from granular_ms.continuum.drucker_prager import elastic_stiffness
+from granular_ms.continuum.drucker_prager import elastic_stiffness, yield_function
 from granular_ms.continuum.drucker_prager import return_map as cone_return_map
 from granular_ms.continuum.plane_slip import return_map as plane_return_map
 from granular_ms.continuum.plane_slip import sym_dyad
@@ -51,12 +51,6 @@ _SQRT3_2 = np.sqrt(1.5)
 _IDEV = np.eye(6) - np.outer(IDENTITY_MANDEL, IDENTITY_MANDEL) / 3.0
 #: Newton iterations of the two-surface return, and its tolerance relative to the trial stress.
 MAX_ITERATIONS, TOLERANCE = 40, 1e-11
-
-
-def _cone_yield(sigma, mu):
-    tr = sigma[:, :3].sum(axis=1)
-    dev = sigma - (tr / 3.0)[:, None] * IDENTITY_MANDEL
-    return _SQRT3_2 * np.linalg.norm(dev, axis=1) + mu * tr / 3.0
 
 
 def _plane_parts(sigma, nrm):
@@ -156,7 +150,7 @@ def return_map(sigma_old, deps, normal, mu_c, beta_c, mu_p, delta, K, G, viscosi
     plane_on = (size_tr + mu_p * sn_tr) > 0.0
     sn_c, size_c, _ = _plane_parts(cone.stress, nrm)
     keep_cone = cone_on & (size_c + mu_p * sn_c <= tol)
-    keep_plane = ~keep_cone & plane_on & (_cone_yield(p_stress, mu_c) <= tol)
+    keep_plane = ~keep_cone & plane_on & (yield_function(p_stress, mu_c) <= tol)
     both = (cone_on | plane_on) & ~keep_cone & ~keep_plane
 
     stress = np.where(keep_cone[:, None], cone.stress, p_stress)
