@@ -38,9 +38,9 @@ import numpy as np
 
 from granular_ms.continuum.drucker_prager import elastic_stiffness, yield_function
 from granular_ms.continuum.drucker_prager import return_map as cone_return_map
+from granular_ms.continuum.plane_slip import plane_traction, sym_dyad
 from granular_ms.continuum.plane_slip import return_map as plane_return_map
-from granular_ms.continuum.plane_slip import sym_dyad
-from granular_ms.tensors import IDENTITY_MANDEL, from_mandel
+from granular_ms.tensors import IDENTITY_MANDEL
 
 logger = logging.getLogger(__name__)
 
@@ -53,14 +53,10 @@ _IDEV = np.eye(6) - np.outer(IDENTITY_MANDEL, IDENTITY_MANDEL) / 3.0
 MAX_ITERATIONS, TOLERANCE = 40, 1e-11
 
 
-def _plane_parts(sigma, nrm):
-    """σ_n, |τ| and the unit shear direction s (zero where τ = 0) of the planes of normals nrm."""
-    t = np.einsum("kij,kj->ki", from_mandel(sigma), nrm)
-    sn = np.einsum("ki,ki->k", t, nrm)
-    tau = t - sn[:, None] * nrm
-    size = np.linalg.norm(tau, axis=1)
-    s = np.where((size > 0.0)[:, None], tau / np.where(size > 0.0, size, 1.0)[:, None], 0.0)
-    return sn, size, s
+def _plane_yield(sigma, nrm, mu_p):
+    """f_p = |τ| + μ_p σ_n of the stresses on their planes."""
+    sn, _, size = plane_traction(sigma, nrm)
+    return size + mu_p * sn
 
 
 def _elastic_compliance(K, G, x):
@@ -84,7 +80,8 @@ def _both(sigma_tr, nrm, mu_c, beta_c, mu_p, delta, K, G, eta):
         dev = sigma - (tr / 3.0)[:, None] * IDENTITY_MANDEL
         size_s = np.linalg.norm(dev, axis=1)
         shat = dev / np.where(size_s > 0.0, size_s, 1.0)[:, None]
-        sn, size_t, s = _plane_parts(sigma, nrm)
+        sn, tau, size_t = plane_traction(sigma, nrm)
+        s = tau / np.where(size_t > 0.0, size_t, 1.0)[:, None]  # zero where τ = 0
         S = sym_dyad(s, nrm)
         W = sym_dyad(np.cross(nrm, s), nrm)
         r_c = _SQRT3_2 * shat + (beta_c / 3.0)[:, None] * IDENTITY_MANDEL
@@ -142,14 +139,12 @@ def return_map(sigma_old, deps, normal, mu_c, beta_c, mu_p, delta, K, G, viscosi
     K, G = float(K), float(G)
     cone = cone_return_map(sigma_old, deps, mu_c, beta_c, K, G, tangent=cone_tangent)
     plane = plane_return_map(sigma_old, deps, nrm, mu_p, delta, K, G, viscosity=eta)
-    p_stress, _, p_branch, p_deps, p_D = plane
+    p_stress, _, _, p_deps, p_D = plane
     sigma_tr = sigma_old + np.einsum("ij,kj->ki", elastic_stiffness(K, G), deps)
     tol = TOLERANCE * 10.0 * (np.linalg.norm(sigma_tr, axis=1) + 1.0)
-    sn_tr, size_tr, _ = _plane_parts(sigma_tr, nrm)
     cone_on = cone.branch != 0
-    plane_on = (size_tr + mu_p * sn_tr) > 0.0
-    sn_c, size_c, _ = _plane_parts(cone.stress, nrm)
-    keep_cone = cone_on & (size_c + mu_p * sn_c <= tol)
+    plane_on = _plane_yield(sigma_tr, nrm, mu_p) > 0.0
+    keep_cone = cone_on & (_plane_yield(cone.stress, nrm, mu_p) <= tol)
     keep_plane = ~keep_cone & plane_on & (yield_function(p_stress, mu_c) <= tol)
     both = (cone_on | plane_on) & ~keep_cone & ~keep_plane
 

@@ -121,6 +121,15 @@ def _in_plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, np.cross(n, t1)
 
 
+def plane_traction(sigma: np.ndarray, normals: np.ndarray):
+    """``(σ_n, τ, |τ|)`` of the stresses ``(n, 6)`` (Mandel, Pa) on planes of unit ``normals``
+    ``(n, 3)``: t = σ n, σ_n = n·t, τ = t − σ_n n."""
+    t = np.einsum("kij,kj->ki", from_mandel(sigma), normals)
+    sn = np.einsum("ki,ki->k", t, normals)
+    tau = t - sn[:, None] * normals
+    return sn, tau, np.linalg.norm(tau, axis=1)
+
+
 def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
                apex_regularisation: float = APEX_REGULARISATION, viscosity=0.0):
     """Stress update of the plane law at n points (module docstring).
@@ -151,10 +160,7 @@ def return_map(sigma_old, deps, normal, mu_p, delta, K, G, tangent: bool = True,
         raise ValueError("plane slip: the viscosity must be >= 0")
 
     sigma_tr = sigma_old + _elastic(K, G, deps)
-    t = np.einsum("kij,kj->ki", from_mandel(sigma_tr), nrm)
-    sn = np.einsum("ki,ki->k", t, nrm)
-    tau = t - sn[:, None] * nrm
-    tau_norm = np.linalg.norm(tau, axis=1)
+    sn, tau, tau_norm = plane_traction(sigma_tr, nrm)
     f = tau_norm + mu_p * sn
     plastic = f > 0.0
     apex = plastic & (G * sn > delta * M * tau_norm)
@@ -257,6 +263,10 @@ class BandSlip(MaterialLaw):
         if any(not 0.0 <= f < 1.0 for f in self.relax) or any(np.diff(self.relax) >= 0):
             raise ValueError(f"band slip: relax must be decreasing factors in [0, 1), found {relax!r}")
         self.cone = bool(cone)
+        if self.cone:  # imported here: the two-surface return is built on this module's
+            from granular_ms.continuum.cone_plane import return_map as cone_plane_return_map
+
+            self._cone_plane = cone_plane_return_map
         self.band_of = band_of
         self.normal = normal / np.linalg.norm(normal)
         self.active = bool(active)
@@ -286,10 +296,7 @@ class BandSlip(MaterialLaw):
             b = beta[band]
             mu_p, delta = slip_friction(mu[band], b), dilation_ratio(b)
             if self.cone:
-                # imported here: the two-surface return is built on this module's
-                from granular_ms.continuum.cone_plane import return_map as cone_plane_return_map
-
-                s, dp, _, Db = cone_plane_return_map(
+                s, dp, _, Db = self._cone_plane(
                     sigma[band], deps[band], self.normal, mu[band], b, mu_p, delta, self.bulk,
                     self.shear, viscosity=self.viscosity, cone_tangent=self.tangent)
             else:
@@ -324,5 +331,5 @@ class BandSlip(MaterialLaw):
                 "band_points": None if self.mask is None else int(self.mask.sum())}
 
 
-__all__ = ["APEX", "BandSlip", "ELASTIC", "SLIP", "dilation_ratio", "return_map", "slip_friction",
-           "slip_problem", "sym_dyad"]
+__all__ = ["APEX", "BandSlip", "ELASTIC", "SLIP", "dilation_ratio", "plane_traction", "return_map",
+           "slip_friction", "slip_problem", "sym_dyad"]
