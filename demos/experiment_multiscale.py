@@ -32,9 +32,9 @@ PINNED = {
     "default": {"relative_l2_q": {"0.5": 0.00832738, "0.9": 0.00795863}, "peak_q_multiscale": 461031.5,
                 "final_q_multiscale": 378978.1, "band_overlap": 0.9255,
                 "mean_eps_s_model": {"0.5": 0.211962, "0.9": 0.211306}},
-    "family_b": {"relative_l2_q": {"0.5": 0.0144601, "0.9": 0.0146221}, "peak_q_multiscale": 807086.3,
-                 "final_q_multiscale": 731647.1, "band_overlap": 0.7231,
-                 "mean_eps_s_model": {"0.5": 0.155442, "0.9": 0.154997}},
+    "family_b": {"relative_l2_q": {"0.5": 0.0357794, "0.9": 0.0356151}, "peak_q_multiscale": 794669.0,
+                 "final_q_multiscale": 731653.4, "band_overlap": 0.7231,
+                 "mean_eps_s_model": {"0.5": 0.210952, "0.9": 0.210162}},
     # the other band laws on the default set, looked up by the model's γ (--drive sample)
     "drucker-prager": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
                        "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},

@@ -154,6 +154,8 @@ def test_reduced_experiment_demo_numbers(demo_run):
     assert cmp["final_q_experiment"] == pytest.approx(379.3e3, rel=1e-3)
     assert summary["band"]["elements_measured"] > 0
     assert summary["warnings"] == [] and not any(summary["flags"].values())
+    # the band forms after the peak: it softens from its formation, no hardening band
+    assert summary["band_hardening"] is None
     _pinned(demo, "default", summary)
 
 
@@ -169,6 +171,11 @@ def test_reduced_experiment_demo_on_the_second_family(family_b_run):
     # the contractive first plastic stage: -q/p at the end of the elastic stages is warned of
     assert any("contractive" in w for w in summary["warnings"])
     assert summary["comparison"]["final_q_experiment"] == pytest.approx(truth["final_q"], rel=1e-9)
+    # the band forms one stage before the peak: from the stage before it to the peak its plane
+    # hardens by its own γ, on rising friction and γ
+    hardening = summary["band_hardening"]
+    assert hardening["stages"] == list(range(truth["band_stage"] - 1, truth["peak_stage"] + 1))
+    assert np.all(np.diff(hardening["gamma"]) > 0) and np.all(np.diff(hardening["friction"]) > 0)
     _pinned(demo, "family_b", summary)
 
 

@@ -337,3 +337,51 @@ def test_truth_file_matches_the_returned_truth(dataset):
     on_disk = json.loads((root / "truth.json").read_text())
     assert on_disk == json.loads(json.dumps(truth))
     assert on_disk["mu_cv"] == 1.45 and on_disk["elastic_stages"] == [1, 2]
+
+
+# --- the band that forms before the peak, as the model takes it (granular_ms.dic.band_hardening) ---
+def _traction_ratio(truth, k):
+    """|τ|/(−σ_n) that stage k's load puts on the declared band plane (triaxial stress)."""
+    n = np.array(truth["band"]["normal"])
+    q, confining = truth["stages"][k]["q"], truth["confining"]
+    sigma = np.diag([-confining, -confining, -confining - q])
+    t = sigma @ n
+    s_n = t @ n
+    return np.linalg.norm(t - s_n * n) / -s_n
+
+
+def test_the_band_flows_in_its_mode_at_the_loads_traction(dataset):
+    """The manufactured band's stress at stages 5 and 6 is a Drucker–Prager state of the band's
+    μ flowing as its plastic increment (the outside's diffuse part and the slip): the traction
+    ratio of that state on the plane is the load's, exactly; at stage 4 the homogeneous flow
+    on the cone gives the load's ratio too."""
+    from granular_ms.dic.band_hardening import flow_friction
+
+    _, truth = dataset
+    n = np.array(truth["band"]["normal"])
+    st = truth["stages"]
+    assert flow_friction(st[4]["outside_mu"], np.array(st[4]["outside_plastic_strain_increment"]), n) == \
+        pytest.approx(_traction_ratio(truth, 4), rel=1e-9)
+    for k in (5, 6):
+        got = flow_friction(st[k]["band_mu"], np.array(st[k]["band_plastic_strain_increment"]), n)
+        assert got == pytest.approx(_traction_ratio(truth, k), rel=1e-9)
+        # as a pure slip the band's μ, β would carry more: the plane alone does not slip there
+        from granular_ms.continuum.plane_slip import slip_friction
+
+        assert slip_friction(st[k]["band_mu"], st[k]["band_beta"]) > _traction_ratio(truth, k) + 0.002
+
+
+def test_the_analysis_finds_the_hardening_bands_friction(analysis, dataset):
+    """From the DIC (its band's mean increments less the load's elastic part, its band β, its
+    fitted plane): knots at stages 4..6 on the band's rising γ, each friction within 0.015 of the
+    load's traction ratio (the analysis's band β is 0.02 off at stages 5 and 6, docs/dic-family-b.md)."""
+    from granular_ms.dic.band_hardening import hardening_band
+    from granular_ms.providers.dic import DicField
+
+    _, truth = dataset
+    normal = DicField.from_analysis(analysis, extend="slab").plane[1]
+    h = hardening_band(analysis, normal)
+    assert h is not None and list(h.stages) == [4, 5, 6]
+    assert np.all(np.diff(h.gamma) > 0) and h.gamma[0] == pytest.approx(analysis.histories["band"].gamma[4])
+    for k, friction in zip(h.stages, h.friction):
+        assert friction == pytest.approx(_traction_ratio(truth, k), abs=0.015), k

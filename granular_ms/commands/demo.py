@@ -274,12 +274,16 @@ def add_experiment_arguments(p: argparse.ArgumentParser, out_default: str | None
     add_options(p, ExperimentConfig, SOLVER + [CELL], EXPERIMENT_OPTIONS)
     p.add_argument("--no-size-check", action="store_true",
                    help="run even when the estimated memory or time of the cylinder is beyond the machine")
+    p.add_argument("--no-band-hardening", action="store_true",
+                   help="a band that forms before the peak keeps its slip friction from its mu and "
+                   "beta, looked up like the rest, instead of hardening by its own gamma")
 
 
 def experiment_config(args):
     from granular_ms.workflows.experiment_multiscale import ExperimentConfig
 
-    return from_args(ExperimentConfig, args, size_check=not args.no_size_check)
+    return from_args(ExperimentConfig, args, size_check=not args.no_size_check,
+                     band_hardening=not args.no_band_hardening)
 
 
 def report_experiment(summary: dict, out) -> None:

@@ -237,6 +237,10 @@ class BandSlip(MaterialLaw):
     step is solved again with (:meth:`relaxations`): η then only steers Newton to the band's
     slip, and the state kept has the overstress of the smallest factor that converges.
 
+    ``friction`` (``(m,)`` for the ``m`` band points of this rank, or None), set between
+    steps, replaces μ_p(μ, β) for the next step: the friction of a band that hardens by its own
+    γ (:mod:`granular_ms.dic.band_hardening`); the dilatancy δ stays δ(β).
+
     With ``cone``, the band's points keep Drucker–Prager's cone of their μ, β beside the
     plane (:mod:`granular_ms.continuum.cone_plane`): the band then also flows diffusely, as the
     Drucker–Prager band does, and the plane gives it the slab's slip where the elements could
@@ -271,6 +275,7 @@ class BandSlip(MaterialLaw):
         self.normal = normal / np.linalg.norm(normal)
         self.active = bool(active)
         self.mask: np.ndarray | None = None
+        self.friction: np.ndarray | None = None
 
     def bind(self, points) -> None:
         self.mask = np.asarray(self.band_of(np.asarray(points, float)), bool)
@@ -295,6 +300,11 @@ class BandSlip(MaterialLaw):
         if band.any():
             b = beta[band]
             mu_p, delta = slip_friction(mu[band], b), dilation_ratio(b)
+            if self.friction is not None:
+                if self.friction.shape != b.shape:
+                    raise ValueError(f"band slip: friction for {self.friction.shape[0]} band points, "
+                                     f"found {b.shape[0]}")
+                mu_p = self.friction
             if self.cone:
                 s, dp, _, Db = self._cone_plane(
                     sigma[band], deps[band], self.normal, mu[band], b, mu_p, delta, self.bulk,

@@ -119,6 +119,7 @@ class ExperimentConfig:
     linear_solver: str = "mumps"
     size_check: bool = True
     band_law: str = "slip"
+    band_hardening: bool = True
     displacement_degree: int | None = None
 
     def __post_init__(self):
@@ -329,16 +330,44 @@ class SlipOnceFormed:
     """The PIV field that switches a band law's slip plane on with the band: after each query
     of ``field`` (which may wrap ``dic``), ``law.active`` is whether ``dic`` (the
     :class:`~granular_ms.providers.dic.DicField`) answered for a step of the localisation
-    stage or later. A step that is cut keeps its answer, so the switch holds over its halves."""
+    stage or later. A step that is cut keeps its answer, so the switch holds over its halves.
 
-    def __init__(self, field, dic, law):
+    With ``hardening`` (:class:`~granular_ms.dic.band_hardening.HardeningBand`: a band that
+    forms before the peak) and ``step_stages`` (the DIC stage of each load step, ``(steps + 1,)``
+    from step 0), the load steps of its stages give the band's plane ``law.friction``, its
+    friction at each band point's own γ predicted at the step's end (the accepted γ plus the
+    last step's Δε_s at the point), as the stage ends do: the PIVs are frozen over a step and the
+    stress at its end lies on the step's surface. Other steps: the law's own μ_p(μ, β).
+    """
+
+    def __init__(self, field, dic, law, hardening=None, step_stages=None):
         self.field, self.dic, self.law = field, dic, law
         self.drive = getattr(field, "drive", "global")
+        self.hardening = hardening
+        self.step_stages = None if step_stages is None else np.asarray(step_stages, int)
+        if hardening is not None and self.step_stages is None:
+            raise ValueError("experiment multiscale: a hardening band needs the stage of each load step")
 
     def __call__(self, query):
         answer = self.field(query)
         self.law.active = bool(self.dic.formed)
+        self.law.friction = self._friction(query) if self.law.active else None
         return answer
+
+    def _friction(self, query) -> np.ndarray | None:
+        h = self.hardening
+        if h is None or self.law.mask is None:
+            return None
+        step = min(int(query.stage), self.step_stages.size - 1)
+        if not h.first_stage <= self.step_stages[step] <= h.last_stage:
+            return None
+        from granular_ms import tensors
+
+        band = self.law.mask
+        gamma = np.asarray(query.gamma, float)[band]
+        if query.strain_increment is not None:
+            gamma = gamma + tensors.deviatoric_strain(np.asarray(query.strain_increment, float)[band])
+        return h.friction_at(gamma)
 
 
 def band_slip_law(dic, material, options, cone: bool = False):
@@ -352,6 +381,22 @@ def band_slip_law(dic, material, options, cone: bool = False):
     return BandSlip(material.bulk_modulus, material.shear_modulus, dic.band_of, dic.plane[1],
                     options.tangent, active=False, viscosity=SLIP_VISCOSITY * material.shear_modulus,
                     relax=SLIP_RELAXATION, cone=cone)
+
+
+def band_hardening(a, dic, cfg: ExperimentConfig, rank: int = 0):
+    """The :class:`~granular_ms.dic.band_hardening.HardeningBand` of a band that forms before
+    the peak on the DIC field's fitted plane, or None (after the peak, or
+    ``cfg.band_hardening`` false); logged."""
+    from granular_ms.dic.band_hardening import hardening_band
+
+    if not cfg.band_hardening or dic.plane is None:
+        return None
+    h = hardening_band(a, dic.plane[1])
+    if h is not None and rank == 0:
+        log.info("band hardening: the band forms before the peak; over stages %d..%d its plane's "
+                 "friction follows its own gamma: %s at gamma %s", h.first_stage, h.last_stage,
+                 np.round(h.friction, 4).tolist(), np.round(h.gamma, 4).tolist())
+    return h
 
 
 def displacement_degree(cfg: ExperimentConfig) -> int | None:
@@ -425,10 +470,12 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
         tagged = meshes.cylinder(comm, a.specimen.diameter, a.specimen.height, size, cfg.cell, band=band)
     material = Material(c.shear_modulus, c.poisson)
     options = SolverOptions(linear=cfg.linear_solver, displacement_degree=displacement_degree(cfg))
-    law = None
+    law = hardening = None
     if slip:
         law = band_slip_law(dic, material, options, cone=cfg.band_law == "cone-slip")
-        field = SlipOnceFormed(field, dic, law)
+        hardening = band_hardening(a, dic, cfg, comm.rank)
+        step_stages = np.concatenate([[0], np.repeat(np.arange(1, len(strains)), int(cfg.steps_per_stage))])
+        field = SlipOnceFormed(field, dic, law, hardening, step_stages)
     run_cfg = RunConfig(mesh=mesh, material=material, loading=loading, solver=options,
                         provider={"name": "dic", "drive": cfg.drive}, output_dir=out_dir,
                         write_xdmf=False, source="experiment multiscale")
@@ -437,7 +484,8 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
         recorder = StageRecorder(map_stage * int(cfg.steps_per_stage), a.specimen.to_local(a.centres),
                                  a.grid.spacing)
     done = run_continuum(run_cfg, comm, out_dir, field=field, mesh=tagged, writer=recorder, law=law)
-    return done.records, done.summary, recorder
+    summary = dict(done.summary, band_hardening=None if hardening is None else hardening.to_dict())
+    return done.records, summary, recorder
 
 
 def experiment_curves(a) -> dict[str, np.ndarray]:
@@ -589,6 +637,7 @@ def run(out: str | Path, cfg: ExperimentConfig = ExperimentConfig(), comm=None) 
             "flags": {"implausible_calibration": any("implausible" in w or "uncertain" in w for w in a.warnings),
                       "low_model_q": bool(low), "no_localisation": a.split_stage > a.num_stages},
             "band": {k: v for k, v in band.items() if not k.endswith("_gamma")},
+            "band_hardening": model_summary.get("band_hardening"),
             "model": {k: model_summary[k] for k in ("steps", "dofs", "newton_iterations", "step_cuts",
                                                     "quadrature_points", "cell", "displacement_degree",
                                                     "wall_time_s")},
