@@ -105,3 +105,40 @@ def test_the_band_law_slips_at_the_friction_it_is_given():
     law.friction = np.array([0.7])
     with pytest.raises(ValueError, match="friction for 1 band points, found 2"):
         law.update(state, deps, params)
+
+
+def test_the_band_laws_passes_move_the_friction_to_its_end_of_step_value():
+    """After a converged step (here one update), each of the fixed number of passes moves
+    ``friction`` halfway to the hardening's value at the step's increment; without
+    ``hardening`` there is no pass, and a rank without band points passes as often."""
+    from granular_ms.continuum import plane_slip
+
+    K, G = 6.667e6, 4e6
+    normal = _unit(NORMALS[0])
+    points = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    law = BandSlip(K, G, lambda x: x[:, 0] > 0.5, normal)
+    law.bind(points)
+    state, deps = _slipping_state(2)
+    params = {"mu": np.full(2, 1.47), "beta": np.full(2, 0.02)}
+    law.friction = np.array([0.70, 0.72])
+    law.update(state, deps, params)
+    assert list(law.relaxations()) == []  # no hardening: no pass
+
+    def hardening(d):
+        return 0.75 + 0.5 * tensors.deviatoric_strain(d)
+
+    target = hardening(deps)
+    law.hardening = hardening
+    gaps = [np.abs(target - law.friction).max()]
+    for label in law.relaxations():
+        assert label == "band friction moved halfway to its end-of-step value"
+        law.update(state, deps, params)  # the step solved again
+        gaps.append(np.abs(target - law.friction).max())
+    assert len(gaps) == plane_slip.HARDENING_PASSES + 1
+    assert gaps[1:] == pytest.approx([g / 2 for g in gaps[:-1]], rel=1e-12)
+
+    empty = BandSlip(K, G, lambda x: x[:, 0] > 5.0, normal)  # this rank holds no band point
+    empty.bind(points)
+    empty.friction, empty.hardening = np.zeros(0), hardening
+    empty.update(state, deps, params)
+    assert len(list(empty.relaxations())) == plane_slip.HARDENING_PASSES

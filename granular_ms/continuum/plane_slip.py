@@ -81,6 +81,9 @@ logger = logging.getLogger(__name__)
 ELASTIC, SLIP, APEX = 0, 1, 2
 
 _SQRT3 = np.sqrt(3.0)
+#: Fixed-point passes of a hardening band's friction per step (:class:`BandSlip`): each halves
+#: the distance to the end-of-step friction, 5 leave 1/32 of the first prediction's error.
+HARDENING_PASSES = 5
 
 
 def slip_friction(mu, beta):
@@ -238,8 +241,13 @@ class BandSlip(MaterialLaw):
     slip, and the state kept has the overstress of the smallest factor that converges.
 
     ``friction`` (``(m,)`` for the ``m`` band points of this rank, or None), set between
-    steps, replaces μ_p(μ, β) for the next step: the friction of a band that hardens by its own
-    γ (:mod:`granular_ms.dic.band_hardening`); the dilatancy δ stays δ(β).
+    steps, replaces μ_p(μ, β) for the next step (the dilatancy δ stays δ(β)). With
+    ``hardening`` too, a function of the band points' strain increment over the step (Mandel
+    ``(m, 6)``) that returns their friction at its end (a band that hardens by its own γ,
+    :mod:`granular_ms.dic.band_hardening`), each converged step is solved again after the
+    relaxations, ``HARDENING_PASSES`` times, with ``friction`` moved halfway to that function's
+    value at the last solve's increment: a fixed point, so that the step ends on the friction of
+    its own end.
 
     With ``cone``, the band's points keep Drucker–Prager's cone of their μ, β beside the
     plane (:mod:`granular_ms.continuum.cone_plane`): the band then also flows diffusely, as the
@@ -276,6 +284,8 @@ class BandSlip(MaterialLaw):
         self.active = bool(active)
         self.mask: np.ndarray | None = None
         self.friction: np.ndarray | None = None
+        self.hardening = None
+        self._band_deps: np.ndarray | None = None  # the band points' increment at the last update
 
     def bind(self, points) -> None:
         self.mask = np.asarray(self.band_of(np.asarray(points, float)), bool)
@@ -300,6 +310,7 @@ class BandSlip(MaterialLaw):
         if band.any():
             b = beta[band]
             mu_p, delta = slip_friction(mu[band], b), dilation_ratio(b)
+            self._band_deps = deps[band].copy()
             if self.friction is not None:
                 if self.friction.shape != b.shape:
                     raise ValueError(f"band slip: friction for {self.friction.shape[0]} band points, "
@@ -317,14 +328,26 @@ class BandSlip(MaterialLaw):
 
     def relaxations(self):
         """The plane's viscosity times each factor of ``relax`` in turn, while the band slips
-        (the law's own viscosity again once closed)."""
-        if not (self.active and self.viscosity > 0.0):
+        (the law's own viscosity again once closed); then, with ``hardening``, the friction's
+        fixed-point passes (class docstring)."""
+        if not self.active:
             return
         own = self.viscosity
         try:
-            for factor in self.relax:
-                self.viscosity = own * factor
-                yield f"viscosity {self.viscosity:.4g} Pa"
+            if own > 0.0:
+                for factor in self.relax:
+                    self.viscosity = own * factor
+                    yield f"viscosity {self.viscosity:.4g} Pa"
+            if self.hardening is None or self.friction is None:
+                return
+            # a fixed number of passes: every rank solves each one (Newton is collective), whatever
+            # its own points' change, and a rank may hold no band point
+            m = self.friction.shape[0]
+            for _ in range(HARDENING_PASSES):
+                if self._band_deps is not None and self._band_deps.shape[0] == m and m:
+                    target = np.asarray(self.hardening(self._band_deps), float)
+                    self.friction = self.friction + 0.5 * (target - self.friction)
+                yield "band friction moved halfway to its end-of-step value"
         finally:
             self.viscosity = own
 

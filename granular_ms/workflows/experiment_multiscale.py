@@ -334,10 +334,15 @@ class SlipOnceFormed:
 
     With ``hardening`` (:class:`~granular_ms.dic.band_hardening.HardeningBand`: a band that
     forms before the peak) and ``step_stages`` (the DIC stage of each load step, ``(steps + 1,)``
-    from step 0), the load steps of its stages give the band's plane ``law.friction``, its
-    friction at each band point's own γ predicted at the step's end (the accepted γ plus the
-    last step's Δε_s at the point), as the stage ends do: the PIVs are frozen over a step and the
-    stress at its end lies on the step's surface. Other steps: the law's own μ_p(μ, β).
+    from step 0), the load steps of its stages give the band's plane its friction at each band
+    point's own γ at the step's end: ``law.friction`` from the γ predicted there (the accepted
+    γ plus the last step's Δε_s at the point), and ``law.hardening``, the friction at the γ of
+    the step's own increment, which the law's fixed-point passes then converge to. Over the
+    stage after the peak the friction goes, linearly in the stage's steps, from each point's
+    last hardening value to the slip friction μ_p(μ, β) of the band's PIVs at the stage's end
+    (``dic``'s band curve there): the band softens from where it stands at the peak, not from the slip
+    friction of the peak's PIVs, which lies above the friction it flows at in the mixed mode
+    it formed in. Other steps: the law's own μ_p(μ, β).
     """
 
     def __init__(self, field, dic, law, hardening=None, step_stages=None):
@@ -347,27 +352,47 @@ class SlipOnceFormed:
         self.step_stages = None if step_stages is None else np.asarray(step_stages, int)
         if hardening is not None and self.step_stages is None:
             raise ValueError("experiment multiscale: a hardening band needs the stage of each load step")
+        self._last: np.ndarray | None = None  # each band point's friction at the last hardening step
 
     def __call__(self, query):
         answer = self.field(query)
         self.law.active = bool(self.dic.formed)
+        if self.law.hardening is not None and self.law.friction is not None:
+            self._last = self.law.friction  # where the last step's passes left it
+        self.law.hardening = None
         self.law.friction = self._friction(query) if self.law.active else None
         return answer
 
+    def _step_fraction(self, step: int) -> float:
+        """How far step ``step`` takes its stage: its rank among the stage's steps over their number."""
+        same = np.flatnonzero(self.step_stages == self.step_stages[step])
+        return float(np.searchsorted(same, step) + 1) / same.size
+
     def _friction(self, query) -> np.ndarray | None:
+        from granular_ms import tensors
+        from granular_ms.continuum.plane_slip import slip_friction
+
         h = self.hardening
         if h is None or self.law.mask is None:
             return None
         step = min(int(query.stage), self.step_stages.size - 1)
-        if not h.first_stage <= self.step_stages[step] <= h.last_stage:
-            return None
-        from granular_ms import tensors
-
+        stage = self.step_stages[step]
         band = self.law.mask
-        gamma = np.asarray(query.gamma, float)[band]
-        if query.strain_increment is not None:
-            gamma = gamma + tensors.deviatoric_strain(np.asarray(query.strain_increment, float)[band])
-        return h.friction_at(gamma)
+        m = int(band.sum())
+        if h.first_stage <= stage <= h.last_stage:
+            start = np.asarray(query.gamma, float)[band]
+            predicted = start
+            if query.strain_increment is not None:
+                predicted = start + tensors.deviatoric_strain(np.asarray(query.strain_increment, float)[band])
+            self.law.hardening = lambda deps: h.friction_at(start + tensors.deviatoric_strain(deps))
+            return h.friction_at(predicted)
+        if stage == h.last_stage + 1:
+            start = self._last if self._last is not None and self._last.shape == (m,) \
+                else np.full(m, h.friction[-1])
+            beta = float(self.dic.curve("beta_band", np.array([self.dic.gamma[stage]]))[0])
+            s = self._step_fraction(step)
+            return (1.0 - s) * start + s * float(slip_friction(beta + self.dic.mu_cv, beta))
+        return None
 
 
 def band_slip_law(dic, material, options, cone: bool = False):
