@@ -238,3 +238,14 @@ def test_measured_region_drive_hands_the_field_the_region_gamma():
     g = 0.02  # mean of the two points in the region, not the sample's 0.9
     assert beta == pytest.approx([field.curve("beta_outside", g), field.curve("beta_band", g),
                                   field.curve("beta_band", g)])
+
+
+def test_the_band_hardening_can_be_turned_off_on_the_command_line():
+    import argparse
+
+    from granular_ms.commands.demo import add_experiment_arguments, experiment_config
+
+    parser = argparse.ArgumentParser()
+    add_experiment_arguments(parser, "out")
+    assert experiment_config(parser.parse_args([])).band_hardening is True
+    assert experiment_config(parser.parse_args(["--no-band-hardening"])).band_hardening is False
