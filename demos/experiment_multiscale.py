@@ -29,18 +29,19 @@ PINNED = {
     # the defaults: the slip band on linear tetrahedra, looked up by the travel; where Debian 12
     # (dolfinx 0.5, gmsh 4.8) and Debian 13 (0.9, gmsh 4.13) differ beyond the tests'
     # tolerances, both are given, measured
-    "default": {"relative_l2_q": {"0.5": 0.00832738, "0.9": 0.00795863}, "peak_q_multiscale": 461031.5,
-                "final_q_multiscale": 378978.1, "band_overlap": 0.9255,
-                "mean_eps_s_model": {"0.5": 0.211962, "0.9": 0.211306}},
-    "family_b": {"relative_l2_q": {"0.5": 0.0357794, "0.9": 0.0356151}, "peak_q_multiscale": 794669.0,
-                 "final_q_multiscale": 731653.4, "band_overlap": 0.7231,
-                 "mean_eps_s_model": {"0.5": 0.210952, "0.9": 0.210162}},
+    "default": {"relative_l2_q": {"0.5": 0.0024188, "0.9": 0.0023623}, "peak_q_multiscale": 461031.5,
+                "final_q_multiscale": 378730.2, "band_overlap": {"0.5": 0.9255, "0.9": 0.9119},
+                "mean_eps_s_model": {"0.5": 0.215012, "0.9": 0.214340}},
+    "family_b": {"relative_l2_q": {"0.5": 0.0353142, "0.9": 0.0350880}, "peak_q_multiscale": 794184.4,
+                 "final_q_multiscale": 731653.5, "band_overlap": 0.7231,
+                 "mean_eps_s_model": {"0.5": 0.220187, "0.9": 0.219391}},
     # the other band laws on the default set, looked up by the model's γ (--drive sample)
-    "drucker-prager": {"relative_l2_q": {"0.5": 0.0392208, "0.9": 0.0389096}, "peak_q_multiscale": 455426.3,
-                       "final_q_multiscale": 371702.7, "band_overlap": 0.6254, "mean_eps_s_model": 0.156945},
-    "cone-slip": {"relative_l2_q": 0.0221116, "peak_q_multiscale": 456531.8, "final_q_multiscale": 392085.7,
-                  "band_overlap": {"0.5": 0.8309, "0.9": 0.8034},
-                  "mean_eps_s_model": {"0.5": 0.156230, "0.9": 0.155320}},
+    "drucker-prager": {"relative_l2_q": {"0.5": 0.0424728, "0.9": 0.0421413}, "peak_q_multiscale": 455235.0,
+                       "final_q_multiscale": 369891.7, "band_overlap": {"0.5": 0.6265, "0.9": 0.6342},
+                       "mean_eps_s_model": 0.157983},
+    "cone-slip": {"relative_l2_q": 0.0231621, "peak_q_multiscale": 456395.6, "final_q_multiscale": 389850.1,
+                  "band_overlap": {"0.5": 0.8481, "0.9": 0.8381},
+                  "mean_eps_s_model": {"0.5": 0.161047, "0.9": 0.159951}},
 }
 
 

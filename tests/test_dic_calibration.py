@@ -55,7 +55,11 @@ def test_default_family_at_the_scans_only(family_a):
     # plastic beta of the homogeneous stages and of the band against the answer
     beta = np.array([s["beta"] for s in truth["stages"]])
     assert np.abs(a.beta_all[3:5] - beta[3:5]).max() <= 0.01
-    assert np.abs(a.beta_band[5:8] - beta[5:8]).max() <= 0.01
+    # from the band's core (the band elements with at least the median plastic shear of the
+    # increment): the elements straddling the band's edge read +0.006 to +0.008 of spurious
+    # dilatancy here (the median over all band elements: 0.0376, 0.0208, 0.0135 against
+    # 0.0299, 0.0153, 0.0074)
+    assert np.abs(a.beta_band[5:8] - beta[5:8]).max() <= 0.002
     assert not a.outside_flowing[5:].any()
     # the unloading blocks keep the peak friction, never below mu_cv
     assert np.all(a.beta_outside[5:] == pytest.approx(c.peak_mu - c.mu_cv))

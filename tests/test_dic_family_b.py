@@ -330,6 +330,10 @@ def test_band_beta_is_plastic(analysis, dataset):
     _, truth = dataset
     for k in (7, 8):
         assert analysis.beta_band[k] == pytest.approx(truth["stages"][k]["band_beta"], abs=0.02)
+    # from the band's core: within 0.006 at stages 6 and 7, where the median over all band
+    # elements reads 0.058 and 0.026 against 0.038 and 0.018
+    for k in (6, 7):
+        assert analysis.beta_band[k] == pytest.approx(truth["stages"][k]["band_beta"], abs=0.006)
 
 
 def test_truth_file_matches_the_returned_truth(dataset):

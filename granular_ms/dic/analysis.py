@@ -19,9 +19,14 @@
    plastic stage whose plastic increment concentrates in the band; before it the response is
    homogeneous, from it on band and outside part;
 7. the β of each region per increment: by default the **median of its elements' plastic β**,
-   insensitive to the elements straddling the band edge (their interpolated strain mixes
-   band and block kinematics) and to noisy elements; ``average="volume"`` takes the ratio of
-   the volume-average plastic increments instead;
+   insensitive to noisy elements; ``average="volume"`` takes the ratio of the volume-average
+   plastic increments instead. The band's is taken over its **core** at each increment: the
+   band elements whose plastic Δε_s is at least the band's median. An element that straddles
+   the band's edge holds part of the slip, and the trilinear interpolation of a displacement
+   that kinks inside it gives it a spurious volume change (on the manufactured sets +0.01 to
+   +0.07 of β in the second quartile of the band's shear, and a bias of +0.006 to +0.02 in
+   the median over all band elements); the core's median recovers the manufactured band β to
+   0.001 (default set) and 0.006 (second family, stages 6–7);
 8. μ_cv: by default (``mu_cv_rule="stress-dilatancy"``) Eq. 2.16 on the homogeneous plastic
    stages, μ_cv = Σ w_k (−q_k/p_k − β_k)/Σ w_k with w_k their global plastic Δε_s (the stress
    measured at a scan is on the cone of the increment that ends there); it is the paper's
@@ -369,20 +374,35 @@ def _finite(v):
     return v if np.isfinite(v) else None
 
 
-def _region_beta(beta_p, d_plastic, volumes, mask, average):
-    """``(N + 1,)`` measured plastic β of a region per stage (NaN at stage 0 / when undefined)."""
+def _region_beta(beta_p, d_plastic, volumes, mask, average, core_shear=None):
+    """``(N + 1,)`` measured plastic β of a region per stage (NaN at stage 0 / when undefined).
+
+    ``core_shear`` (``(N, E)`` plastic Δε_s per increment and element): per increment, only the
+    region's elements whose plastic Δε_s is at least the region's median count (the band's core,
+    module docstring)."""
     out = np.full(beta_p.shape[0] + 1, np.nan)
     if not mask.any():
         return out
+
+    def members(k: int) -> np.ndarray:
+        if core_shear is None:
+            return mask
+        with np.errstate(all="ignore"):
+            shear = core_shear[k]
+            median = np.nanmedian(shear[mask])
+        return mask & (shear >= median) if np.isfinite(median) else mask
+
     if average == "median":
         with np.errstate(all="ignore"):
-            b = beta_p[:, mask]
-            ok = np.isfinite(b).any(axis=1)
-            out[1:][ok] = np.nanmedian(b[ok], axis=1)
+            for k in range(beta_p.shape[0]):
+                b = beta_p[k, members(k)]
+                if np.isfinite(b).any():
+                    out[k + 1] = np.nanmedian(b)
         return out
-    w = volumes[mask] / volumes[mask].sum()
     for k in range(beta_p.shape[0]):
-        avg = np.einsum("e,eij->ij", w, d_plastic(k)[mask])
+        m = members(k)
+        w = volumes[m] / volumes[m].sum()
+        avg = np.einsum("e,eij->ij", w, d_plastic(k)[m])
         ev, es, b = strain.increment_invariants(avg[None])
         out[k + 1] = b[0]
     return out
@@ -486,7 +506,8 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
                  for name, mask in regions.items()}
     timings["band"] = time.perf_counter() - t
 
-    raw = {name: _region_beta(beta_p, plastic_increment, volumes, mask, options.average)
+    raw = {name: _region_beta(beta_p, plastic_increment, volumes, mask, options.average,
+                              eps_s_p if name == "band" else None)
            for name, mask in regions.items()}
     total = {name: _region_beta(beta, increment, volumes, mask, options.average)
              for name, mask in regions.items()}
