@@ -310,7 +310,8 @@ class BandSlip(MaterialLaw):
         if band.any():
             b = beta[band]
             mu_p, delta = slip_friction(mu[band], b), dilation_ratio(b)
-            self._band_deps = deps[band].copy()
+            if self.hardening is not None:  # for the passes after the step (relaxations)
+                self._band_deps = deps[band].copy()
             if self.friction is not None:
                 if self.friction.shape != b.shape:
                     raise ValueError(f"band slip: friction for {self.friction.shape[0]} band points, "

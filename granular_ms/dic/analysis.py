@@ -478,8 +478,7 @@ def analyse(fields: list[NodeField], curve: LoadCurve, options: Options = Option
                     plastic_fraction=options.plastic_fraction, mu_cv=options.mu_cv,
                     elastic_stages=options.elastic_stages)
     rows = [curve.row_of(int(s)) for s in stages]
-    p_stage = curve.p[rows] if np.all(np.isfinite(curve.p[rows])) else None
-    dq, dp = plastic_mod.stress_increments(curve.q[rows], p_stage)
+    dq, dp = plastic_mod.stage_stress_increments(curve, stages)
     for k in range(n_st):
         d_p = plastic_increment(k)
         _, eps_s_p[k], beta_p[k] = strain.increment_invariants(d_p, options.min_shear)

@@ -111,9 +111,7 @@ def hardening_band(a, normal: np.ndarray) -> HardeningBand | None:
     if not np.all(np.isfinite(strain)):
         return None
     c = a.calibration
-    rows = [a.curve.row_of(int(s)) for s in a.stages]
-    p = a.curve.p[rows] if np.all(np.isfinite(a.curve.p[rows])) else None
-    dq, dp = plastic_mod.stress_increments(a.curve.q[rows], p)
+    dq, dp = plastic_mod.stage_stress_increments(a.curve, a.stages)
     stages = np.arange(split - 1, peak + 1)
     gamma = np.asarray(history.gamma, float)[stages]
     friction = []

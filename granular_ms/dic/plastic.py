@@ -39,6 +39,13 @@ def stress_increments(q: np.ndarray, p: np.ndarray | None) -> tuple[np.ndarray, 
     return dq, np.diff(np.asarray(p, float))
 
 
+def stage_stress_increments(curve, stages) -> tuple[np.ndarray, np.ndarray]:
+    """``(Δq, Δp)`` (Pa, ``(N,)``) of a load curve's increments between the DIC stages
+    ``stages`` (0..N), with Δp = −Δq/3 where the curve has no mean stress."""
+    rows = [curve.row_of(int(s)) for s in stages]
+    return stress_increments(curve.q[rows], curve.p[rows])
+
+
 def elastic_increment(dq: float, dp: float, shear: float, bulk: float) -> np.ndarray:
     """Δε^e ``(3, 3)`` of a triaxial stress increment (Δq, Δp), Pa; module docstring."""
     ds = dq * np.diag([1.0 / 3.0, 1.0 / 3.0, -2.0 / 3.0])

@@ -333,8 +333,8 @@ class SlipOnceFormed:
     stage or later. A step that is cut keeps its answer, so the switch holds over its halves.
 
     With ``hardening`` (:class:`~granular_ms.dic.band_hardening.HardeningBand`: a band that
-    forms before the peak) and ``step_stages`` (the DIC stage of each load step, ``(steps + 1,)``
-    from step 0), the load steps of its stages give the band's plane its friction at each band
+    forms before the peak) and ``steps_per_stage`` (the equal load steps of each DIC stage,
+    :func:`schedule`), the load steps of its stages give the band's plane its friction at each band
     point's own γ at the step's end: ``law.friction`` from the γ predicted there (the accepted
     γ plus the last step's Δε_s at the point), and ``law.hardening``, the friction at the γ of
     the step's own increment, which the law's fixed-point passes then converge to. Over the
@@ -345,13 +345,11 @@ class SlipOnceFormed:
     it formed in. Other steps: the law's own μ_p(μ, β).
     """
 
-    def __init__(self, field, dic, law, hardening=None, step_stages=None):
+    def __init__(self, field, dic, law, hardening=None, steps_per_stage: int = 1):
         self.field, self.dic, self.law = field, dic, law
         self.drive = getattr(field, "drive", "global")
         self.hardening = hardening
-        self.step_stages = None if step_stages is None else np.asarray(step_stages, int)
-        if hardening is not None and self.step_stages is None:
-            raise ValueError("experiment multiscale: a hardening band needs the stage of each load step")
+        self.steps_per_stage = int(steps_per_stage)
         self._last: np.ndarray | None = None  # each band point's friction at the last hardening step
 
     def __call__(self, query):
@@ -363,10 +361,11 @@ class SlipOnceFormed:
         self.law.friction = self._friction(query) if self.law.active else None
         return answer
 
-    def _step_fraction(self, step: int) -> float:
-        """How far step ``step`` takes its stage: its rank among the stage's steps over their number."""
-        same = np.flatnonzero(self.step_stages == self.step_stages[step])
-        return float(np.searchsorted(same, step) + 1) / same.size
+    def _stage_of(self, step: int) -> tuple[int, float]:
+        """The DIC stage of load step ``step`` (from 1) and how far the step takes it (0, 1]."""
+        n = self.steps_per_stage
+        stage = -(-step // n)
+        return stage, (step - (stage - 1) * n) / n
 
     def _friction(self, query) -> np.ndarray | None:
         from granular_ms import tensors
@@ -375,8 +374,7 @@ class SlipOnceFormed:
         h = self.hardening
         if h is None or self.law.mask is None:
             return None
-        step = min(int(query.stage), self.step_stages.size - 1)
-        stage = self.step_stages[step]
+        stage, s = self._stage_of(int(query.stage))
         band = self.law.mask
         m = int(band.sum())
         if h.first_stage <= stage <= h.last_stage:
@@ -390,7 +388,6 @@ class SlipOnceFormed:
             start = self._last if self._last is not None and self._last.shape == (m,) \
                 else np.full(m, h.friction[-1])
             beta = float(self.dic.curve("beta_band", np.array([self.dic.gamma[stage]]))[0])
-            s = self._step_fraction(step)
             return (1.0 - s) * start + s * float(slip_friction(beta + self.dic.mu_cv, beta))
         return None
 
@@ -499,8 +496,7 @@ def solve_model(a, cfg: ExperimentConfig, comm, out_dir: Path | None = None, fie
     if slip:
         law = band_slip_law(dic, material, options, cone=cfg.band_law == "cone-slip")
         hardening = band_hardening(a, dic, cfg, comm.rank)
-        step_stages = np.concatenate([[0], np.repeat(np.arange(1, len(strains)), int(cfg.steps_per_stage))])
-        field = SlipOnceFormed(field, dic, law, hardening, step_stages)
+        field = SlipOnceFormed(field, dic, law, hardening, cfg.steps_per_stage)
     run_cfg = RunConfig(mesh=mesh, material=material, loading=loading, solver=options,
                         provider={"name": "dic", "drive": cfg.drive}, output_dir=out_dir,
                         write_xdmf=False, source="experiment multiscale")
