@@ -129,6 +129,7 @@ def test_the_band_laws_passes_move_the_friction_to_its_end_of_step_value():
 
     target = hardening(deps)
     law.hardening = hardening
+    law.update(state, deps, params)  # the step solved with the hardening set, as the workflow does
     gaps = [np.abs(target - law.friction).max()]
     for label in law.relaxations():
         assert label == "band friction moved halfway to its end-of-step value"
